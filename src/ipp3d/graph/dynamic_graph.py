@@ -1,0 +1,175 @@
+"""The dynamic graph: the candidate actions rebuilt around the robot each step (SPEC §5).
+
+``K`` positions are sampled uniformly (by volume) in the annulus
+``radius_min <= |p - p_t| <= radius_max``, kept only when they lie in known-free voxels
+inside the workspace and the straight segment from ``p_t`` is clear (known free, no known
+obstacle within ``margin_voxels``). The current position is position 0. Every position
+carries every yaw in ``yaws``: node ``i`` is position ``i // |D|`` with yaw ``i % |D|``,
+so the node set has a fixed size ``L = (K + 1) |D|``; positions not found within
+``max_sample_tries`` samples are padding (``valid`` false).
+
+Edges are implicit and complete: ``cost(a_i, a_j) = |p_i - p_j| + C_s [yaw_i != yaw_j]``.
+An action is legal when it is valid, affordable with the remaining budget and not the
+robot's current pose.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ipp3d.config import Config, require
+from ipp3d.graph.reachability import reachable_batch
+from ipp3d.world.pose import Pose, same_yaw
+from ipp3d.world.traversal import traversal_buffer
+from ipp3d.world.voxels import FREE, UNKNOWN
+
+DEFAULT_YAWS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
+"""The yaw set D of the paper."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphConfig(Config):
+    """Dynamic-graph construction parameters."""
+
+    k: int = 20
+    """Number of sampled candidate positions K."""
+    radius_min: float = 0.1
+    """Inner radius of the sampling annulus."""
+    radius_max: float = 0.3
+    """Outer radius C of the sampling annulus (the local region)."""
+    yaws: tuple[float, ...] = DEFAULT_YAWS
+    """Yaw set D in radians (any finer set works)."""
+    yaw_cost: float = 0.05
+    """Cost C_s added to an edge that changes yaw."""
+    margin_voxels: int = 1
+    """Clearance from known obstacles along a candidate segment, in voxels."""
+    max_sample_tries: int = 400
+    """Sample budget per step; fewer found positions leave padded nodes."""
+    sample_batch: int = 40
+    """Positions drawn per vectorised batch while sampling."""
+
+    def __post_init__(self) -> None:
+        require(self.k >= 1, "k must be >= 1")
+        require(0 <= self.radius_min < self.radius_max, "need 0 <= radius_min < radius_max")
+        require(len(self.yaws) >= 1, "yaws must not be empty")
+        require(all(0 <= y < 2 * math.pi for y in self.yaws), "yaws must lie in [0, 2*pi) radians")
+        distinct = {round(y, 9) for y in self.yaws}
+        require(len(distinct) == len(self.yaws), "yaws must be distinct")
+        require(self.yaw_cost >= 0, "yaw_cost must be >= 0")
+        require(self.margin_voxels >= 0, "margin_voxels must be >= 0")
+        require(self.max_sample_tries >= self.k, "max_sample_tries must be >= k")
+        require(self.sample_batch >= 1, "sample_batch must be >= 1")
+
+    @property
+    def n_nodes(self) -> int:
+        """Fixed (padded) node count L = (K + 1) |D|."""
+        return (self.k + 1) * len(self.yaws)
+
+
+class DynamicGraph(NamedTuple):
+    """One step's candidate actions; all arrays have the padded length L."""
+
+    poses: np.ndarray
+    """``L x 4`` node actions (x, y, z, yaw); padding rows repeat the current pose."""
+    valid: np.ndarray
+    """``L`` bool: the node exists (is not padding)."""
+    legal: np.ndarray
+    """``L`` bool: the action can be taken now (valid, affordable, not staying)."""
+    cost: np.ndarray
+    """``L`` cost from the current pose to each node."""
+    n_positions: int
+    """Positions found, the current one included (at most K + 1)."""
+    n_yaws: int
+    """|D|."""
+
+    @property
+    def n_valid(self) -> int:
+        """Number of real (non-padding) nodes."""
+        return self.n_positions * self.n_yaws
+
+    def edge_costs(self, yaw_cost: float) -> np.ndarray:
+        """Full ``L x L`` edge cost matrix (padding included; mask it with ``valid``)."""
+        p = self.poses[:, :3]
+        dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+        turn = ~np.isclose(self.poses[:, None, 3], self.poses[None, :, 3], atol=1e-9)
+        return dist + yaw_cost * turn
+
+
+def action_cost(a: Pose, b: Pose, yaw_cost: float) -> float:
+    """Cost of flying straight from ``a`` to ``b``: distance plus the yaw-change cost."""
+    dist = math.dist((a.x, a.y, a.z), (b.x, b.y, b.z))
+    return dist + (0.0 if same_yaw(a.yaw, b.yaw) else yaw_cost)
+
+
+class GraphBuilder:
+    """Builds dynamic graphs for one mission, reusing its scratch buffers."""
+
+    def __init__(self, config: GraphConfig, resolution: int) -> None:
+        self.config = config
+        self.resolution = resolution
+        self._yaws = np.asarray(config.yaws, dtype=np.float64)
+        self._buf = traversal_buffer(resolution)
+        self._ok = np.zeros(config.sample_batch, dtype=np.bool_)
+
+    def sample_positions(
+        self, belief: np.ndarray, position: np.ndarray, rng: np.random.Generator
+    ) -> np.ndarray:
+        """Up to K reachable known-free positions in the annulus (``n x 3``)."""
+        cfg = self.config
+        res = self.resolution
+        found = np.empty((cfg.k, 3))
+        n_found = 0
+        tries = 0
+        r0, r1 = cfg.radius_min**3, cfg.radius_max**3
+        while n_found < cfg.k and tries < cfg.max_sample_tries:
+            m = min(cfg.sample_batch, cfg.max_sample_tries - tries)
+            tries += m
+            direction = rng.standard_normal((m, 3))
+            direction /= np.linalg.norm(direction, axis=1, keepdims=True) + 1e-300
+            radius = np.cbrt(r0 + rng.random(m) * (r1 - r0))
+            cand = position + direction * radius[:, None]
+            inside = np.all((cand >= 0.0) & (cand <= 1.0), axis=1)
+            cand = cand[inside]
+            idx = np.minimum((cand * res).astype(np.int64), res - 1)
+            cand = cand[belief[idx[:, 0], idx[:, 1], idx[:, 2]] == FREE]
+            if cand.shape[0] == 0:
+                continue
+            ok = self._ok[: cand.shape[0]]
+            reachable_batch(belief, position, cand, FREE, UNKNOWN, cfg.margin_voxels, self._buf, ok)
+            good = cand[ok][: cfg.k - n_found]
+            found[n_found : n_found + good.shape[0]] = good
+            n_found += good.shape[0]
+        return found[:n_found]
+
+    def build(
+        self,
+        belief: np.ndarray,
+        pose: Pose,
+        remaining_budget: float,
+        rng: np.random.Generator,
+    ) -> DynamicGraph:
+        """Sample a new graph around ``pose`` from the current belief."""
+        cfg = self.config
+        position = np.array((pose.x, pose.y, pose.z))
+        sampled = self.sample_positions(belief, position, rng)
+        n_pos = 1 + sampled.shape[0]
+        n_yaw = self._yaws.shape[0]
+        poses = np.empty((cfg.n_nodes, 4))
+        poses[:, :3] = position
+        poses[:, 3] = pose.yaw
+        block = poses[: n_pos * n_yaw].reshape(n_pos, n_yaw, 4)
+        block[1:, :, :3] = sampled[:, None, :]
+        block[:, :, 3] = self._yaws
+        valid = np.zeros(cfg.n_nodes, dtype=np.bool_)
+        valid[: n_pos * n_yaw] = True
+        dist = np.linalg.norm(poses[:, :3] - position, axis=1)
+        yaw_diff = np.abs(np.angle(np.exp(1j * (poses[:, 3] - pose.yaw))))
+        turn = yaw_diff > 1e-6
+        cost = dist + cfg.yaw_cost * turn
+        staying = (dist == 0.0) & ~turn
+        legal = valid & ~staying & (cost <= remaining_budget)
+        return DynamicGraph(poses, valid, legal, cost, n_pos, n_yaw)

@@ -1,0 +1,36 @@
+"""The composed mission configuration: one YAML file configures every component."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ipp3d.belief.gp import GPConfig
+from ipp3d.config import Config, require
+from ipp3d.graph.dynamic_graph import GraphConfig
+from ipp3d.mission.reward import RewardConfig
+from ipp3d.sensing.camera import SensorConfig
+from ipp3d.world.generate import OrchardConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class MissionConfig(Config):
+    """Everything that defines how a mission runs (the world comes separately)."""
+
+    budget: float = 10.0
+    """Path budget B: total cost of the flown path (distance plus yaw changes)."""
+    max_steps: int = 256
+    """The mission is truncated after this many executed actions."""
+    obs_interval: float = 0.2
+    """Travel distance h between observations (the residual carries over steps)."""
+    initial_scan: bool = True
+    """Take one observation in every yaw at the start (a 360-degree scan)."""
+    orchard: OrchardConfig = dataclasses.field(default_factory=OrchardConfig)
+    sensor: SensorConfig = dataclasses.field(default_factory=SensorConfig)
+    gp: GPConfig = dataclasses.field(default_factory=GPConfig)
+    graph: GraphConfig = dataclasses.field(default_factory=GraphConfig)
+    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        require(self.budget > 0, f"budget must be > 0, got {self.budget}")
+        require(self.max_steps >= 1, "max_steps must be >= 1")
+        require(self.obs_interval > 0, "obs_interval must be > 0")

@@ -1,0 +1,25 @@
+"""Planners: the interface, the registry and the built-in planners."""
+
+from ipp3d.planners import greedy, random_planner, waypoints
+from ipp3d.planners.base import (
+    Decision,
+    Planner,
+    PlannerConfig,
+    available_planners,
+    make_planner,
+    planner_class,
+    register,
+)
+
+__all__ = [
+    "Decision",
+    "Planner",
+    "PlannerConfig",
+    "available_planners",
+    "greedy",
+    "make_planner",
+    "planner_class",
+    "random_planner",
+    "register",
+    "waypoints",
+]

@@ -1,0 +1,44 @@
+"""One-step GP-UCB per unit cost over the dynamic graph."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ipp3d.config import require
+from ipp3d.mission.mission import Mission
+from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+
+
+@dataclasses.dataclass(frozen=True)
+class GreedyConfig(PlannerConfig):
+    """Score ``(m(a) + beta * sqrt(k(a, a))) / cost(a)``, the best legal node wins."""
+
+    beta: float = 1.0
+    """Weight of the posterior standard deviation (exploration)."""
+    min_cost: float = 1e-3
+    """Costs are floored at this value so a free action cannot dominate by division."""
+
+    def __post_init__(self) -> None:
+        require(self.beta >= 0, "beta must be >= 0")
+        require(self.min_cost > 0, "min_cost must be > 0")
+
+
+@register
+class GreedyPlanner(Planner):
+    """Deterministic: ties go to the lowest node index."""
+
+    name = "greedy"
+    config_class = GreedyConfig
+    config: GreedyConfig
+
+    def scores(self, mission: Mission) -> np.ndarray:
+        """UCB-per-cost of every node; illegal nodes get ``-inf``."""
+        g = mission.graph
+        ucb = mission.graph_mean + self.config.beta * np.sqrt(mission.graph_var)
+        score = ucb / np.maximum(g.cost, self.config.min_cost)
+        return np.where(g.legal, score, -np.inf)
+
+    def plan(self, mission: Mission) -> Decision:
+        return int(np.argmax(self.scores(mission)))

@@ -1,0 +1,110 @@
+"""Fly a user-given list of poses in straight lines (no obstacle avoidance).
+
+Files: CSV with a header ``x,y,z,yaw`` (yaw in radians), or JSON holding either a list of
+``[x, y, z, yaw]`` or ``{"waypoints": [...]}``. Sensing, budget and collision accounting
+are the mission's own; the flight stops when the list or the budget runs out.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ipp3d.errors import PathFileError
+from ipp3d.mission.mission import Mission
+from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.world.pose import Pose
+
+_BUDGET_EPS = 1e-9
+
+
+def load_waypoints(path: str | Path) -> list[Pose]:
+    """Read and validate a waypoint file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise PathFileError(f"{path}: cannot read path file ({exc.strerror})") from None
+    rows: list[list[object]]
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise PathFileError(f"{path}: not valid JSON ({exc})") from None
+        if isinstance(data, dict):
+            if set(data) != {"waypoints"}:
+                raise PathFileError(f'{path}: expected {{"waypoints": [...]}} or a list')
+            data = data["waypoints"]
+        if not isinstance(data, list):
+            raise PathFileError(f"{path}: expected a list of [x, y, z, yaw]")
+        rows = data
+    elif path.suffix.lower() == ".csv":
+        reader = csv.reader(text.splitlines())
+        header = next(reader, None)
+        if header is None or [h.strip() for h in header] != ["x", "y", "z", "yaw"]:
+            raise PathFileError(f"{path}: first line must be the header x,y,z,yaw")
+        rows = [row for row in reader if row]
+    else:
+        raise PathFileError(f"{path}: path files must end in .csv or .json")
+    poses = []
+    for i, row in enumerate(rows):
+        where = f"{path}: waypoint {i + 1}"
+        if not isinstance(row, list | tuple) or len(row) != 4:
+            raise PathFileError(f"{where}: expected 4 values x, y, z, yaw")
+        try:
+            vals = [float(v) for v in row]  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise PathFileError(f"{where}: values must be numbers, got {row}") from None
+        if not all(math.isfinite(v) for v in vals):
+            raise PathFileError(f"{where}: values must be finite")
+        if not all(0.0 <= v <= 1.0 for v in vals[:3]):
+            raise PathFileError(f"{where}: position {vals[:3]} lies outside [0, 1]^3")
+        poses.append(Pose.from_array(vals))
+    if not poses:
+        raise PathFileError(f"{path}: no waypoints")
+    return poses
+
+
+@dataclasses.dataclass(frozen=True)
+class WaypointsConfig(PlannerConfig):
+    """The path file to fly."""
+
+    path: str = ""
+    """CSV or JSON waypoint file (required)."""
+
+
+@register
+class WaypointsPlanner(Planner):
+    """Returns the listed poses one after the other."""
+
+    name = "waypoints"
+    config_class = WaypointsConfig
+    config: WaypointsConfig
+
+    def __init__(self, config: WaypointsConfig | None = None) -> None:
+        super().__init__(config)
+        if not self.config.path:
+            raise PathFileError("the waypoints planner needs a path file (--path FILE)")
+        self.waypoints = load_waypoints(self.config.path)
+        self._next = 0
+
+    def reset(self, mission: Mission, rng: np.random.Generator) -> None:
+        super().reset(mission, rng)
+        self._next = 0
+
+    def plan(self, mission: Mission) -> Decision:
+        pose = self.waypoints[self._next]
+        self._next += 1
+        return pose
+
+    def finished(self, mission: Mission) -> bool:
+        return (
+            self._next >= len(self.waypoints)
+            or mission.remaining_budget <= _BUDGET_EPS
+            or mission.truncated
+        )

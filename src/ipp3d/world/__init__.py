@@ -1,0 +1,17 @@
+"""World: scenarios, generated orchards and the true voxel grid."""
+
+from ipp3d.world.generate import OrchardConfig, grid_orchard, random_orchard
+from ipp3d.world.pose import Pose
+from ipp3d.world.scenario import Obstacle, Scenario, Tree
+from ipp3d.world.world import World
+
+__all__ = [
+    "Obstacle",
+    "OrchardConfig",
+    "Pose",
+    "Scenario",
+    "Tree",
+    "World",
+    "grid_orchard",
+    "random_orchard",
+]

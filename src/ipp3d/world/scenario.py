@@ -1,0 +1,278 @@
+"""Scenario: the complete, serialisable description of one world.
+
+A scenario lists square-footprint trees (boxes standing on z = 0), extra axis-aligned box
+obstacles, target positions and the start pose, all in unit-cube coordinates. It loads
+from and saves to JSON or YAML; every field is validated with an error naming it::
+
+    {"resolution": 50, "expected_targets": 225, "start": [0.0, 0.0, 0.0, 1.5708],
+     "trees": [{"center": [0.5, 0.5], "width": 0.06, "height": 0.8}],
+     "obstacles": [{"min": [0.2, 0.2, 0.0], "max": [0.25, 0.6, 0.5]}],
+     "targets": [[0.47, 0.5, 0.4]]}
+
+Optional keys: ``name`` (a label) and ``metric_scale`` (metres per unit along x, y, z,
+used only to report metric lengths).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ipp3d.errors import ScenarioError
+from ipp3d.world.pose import Pose
+
+MAX_RESOLUTION = 512
+"""Largest accepted grid resolution (voxels per axis)."""
+
+_TOP_KEYS = {
+    "resolution",
+    "expected_targets",
+    "start",
+    "trees",
+    "obstacles",
+    "targets",
+    "name",
+    "metric_scale",
+}
+
+
+@dataclass(frozen=True)
+class Tree:
+    """A tree: a box with a square footprint of side ``width`` from z = 0 to ``height``."""
+
+    center: tuple[float, float]
+    width: float
+    height: float
+
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The tree's box as ``(min corner, max corner)``."""
+        h = self.width / 2.0
+        cx, cy = self.center
+        return np.array((cx - h, cy - h, 0.0)), np.array((cx + h, cy + h, self.height))
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """An axis-aligned box obstacle."""
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box as ``(min corner, max corner)``."""
+        return np.array(self.min, dtype=float), np.array(self.max, dtype=float)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A world description; see the module docstring for the file format."""
+
+    resolution: int
+    expected_targets: float
+    start: Pose
+    trees: tuple[Tree, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
+    targets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    name: str = ""
+    metric_scale: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        targets = np.asarray(self.targets, dtype=np.float64).reshape(-1, 3)
+        targets.setflags(write=False)
+        object.__setattr__(self, "targets", targets)
+
+    # -- serialisation -------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "scenario") -> Scenario:
+        """Parse and validate a mapping in the scenario file format."""
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{source}: expected a mapping at the top level")
+        unknown = sorted(set(data) - _TOP_KEYS)
+        if unknown:
+            raise ScenarioError(
+                f"{source}: unknown key {unknown[0]!r} (known: {', '.join(sorted(_TOP_KEYS))})"
+            )
+        for key in ("resolution", "expected_targets", "start"):
+            if key not in data:
+                raise ScenarioError(f"{source}: missing required key {key!r}")
+        res = data["resolution"]
+        if isinstance(res, bool) or not isinstance(res, int) or not 4 <= res <= MAX_RESOLUTION:
+            raise ScenarioError(
+                f"{source}: resolution must be an integer in [4, {MAX_RESOLUTION}], got {res!r}"
+            )
+        expected = _number(data["expected_targets"], f"{source}: expected_targets")
+        if expected <= 0:
+            raise ScenarioError(f"{source}: expected_targets must be > 0, got {expected}")
+        start = Pose.from_array(_vector(data["start"], 4, f"{source}: start"))
+        trees = []
+        for i, t in enumerate(_list(data.get("trees", []), f"{source}: trees")):
+            where = f"{source}: trees[{i}]"
+            _keys(t, {"center", "width", "height"}, where)
+            center = _vector(t["center"], 2, f"{where}.center")
+            width = _number(t["width"], f"{where}.width")
+            height = _number(t["height"], f"{where}.height")
+            if width <= 0 or height <= 0:
+                raise ScenarioError(f"{where}: width and height must be > 0")
+            trees.append(Tree((center[0], center[1]), width, height))
+        obstacles = []
+        for i, o in enumerate(_list(data.get("obstacles", []), f"{source}: obstacles")):
+            where = f"{source}: obstacles[{i}]"
+            _keys(o, {"min", "max"}, where)
+            lo = _vector(o["min"], 3, f"{where}.min")
+            hi = _vector(o["max"], 3, f"{where}.max")
+            if any(a >= b for a, b in zip(lo, hi)):
+                raise ScenarioError(f"{where}: min must be < max on every axis")
+            obstacles.append(Obstacle(tuple(lo), tuple(hi)))
+        targets = []
+        for i, p in enumerate(_list(data.get("targets", []), f"{source}: targets")):
+            targets.append(_vector(p, 3, f"{source}: targets[{i}]"))
+        metric = data.get("metric_scale")
+        if metric is not None:
+            metric = tuple(_vector(metric, 3, f"{source}: metric_scale"))
+            if min(metric) <= 0:
+                raise ScenarioError(f"{source}: metric_scale must be > 0 on every axis")
+        name = data.get("name", "")
+        if not isinstance(name, str):
+            raise ScenarioError(f"{source}: name must be a string")
+        scenario = cls(
+            resolution=res,
+            expected_targets=expected,
+            start=start,
+            trees=tuple(trees),
+            obstacles=tuple(obstacles),
+            targets=np.array(targets, dtype=np.float64).reshape(-1, 3),
+            name=name,
+            metric_scale=metric,
+        )
+        scenario.validate(source)
+        return scenario
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario in the file format (plain Python types)."""
+        out: dict[str, Any] = {
+            "resolution": self.resolution,
+            "expected_targets": self.expected_targets,
+            "start": [float(v) for v in self.start],
+            "trees": [
+                {"center": list(t.center), "width": t.width, "height": t.height} for t in self.trees
+            ],
+            "obstacles": [{"min": list(o.min), "max": list(o.max)} for o in self.obstacles],
+            "targets": self.targets.tolist(),
+        }
+        if self.name:
+            out["name"] = self.name
+        if self.metric_scale is not None:
+            out["metric_scale"] = list(self.metric_scale)
+        return out
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scenario:
+        """Load a ``.json``, ``.yaml`` or ``.yml`` scenario file."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+        try:
+            if path.suffix.lower() in (".yaml", ".yml"):
+                data = yaml.safe_load(text)
+            elif path.suffix.lower() == ".json":
+                data = json.loads(text)
+            else:
+                raise ScenarioError(f"{path}: scenario files must end in .json, .yaml or .yml")
+        except (json.JSONDecodeError, yaml.YAMLError) as exc:
+            first = str(exc).splitlines()[0]
+            raise ScenarioError(f"{path}: not valid {path.suffix[1:].upper()} ({first})") from None
+        return cls.from_dict(data, source=str(path))
+
+    def save(self, path: str | Path) -> None:
+        """Write to ``.json`` or ``.yaml``/``.yml`` atomically (temp file, then rename)."""
+        path = Path(path)
+        if path.suffix.lower() in (".yaml", ".yml"):
+            text = yaml.safe_dump(self.to_dict(), sort_keys=False)
+        elif path.suffix.lower() == ".json":
+            text = json.dumps(self.to_dict(), indent=1)
+        else:
+            raise ScenarioError(f"{path}: scenario files must end in .json, .yaml or .yml")
+        atomic_write_text(path, text)
+
+    # -- validation ----------------------------------------------------------------------
+    def validate(self, source: str = "scenario") -> None:
+        """Check geometric consistency: everything inside the unit cube."""
+        for i, p in enumerate(self.targets):
+            if not np.all((p >= 0.0) & (p <= 1.0)):
+                raise ScenarioError(f"{source}: targets[{i}] {p.tolist()} lies outside [0, 1]^3")
+        s = self.start
+        if not all(0.0 <= v <= 1.0 for v in (s.x, s.y, s.z)):
+            raise ScenarioError(f"{source}: start position {list(s)[:3]} lies outside [0, 1]^3")
+        for i, t in enumerate(self.trees):
+            lo, hi = t.box
+            if np.any(hi[:2] < 0) or np.any(lo[:2] > 1) or t.height > 1.0 + 1e-9:
+                raise ScenarioError(f"{source}: trees[{i}] lies outside the unit cube")
+        for i, o in enumerate(self.obstacles):
+            lo, hi = o.box
+            if np.any(hi < 0) or np.any(lo > 1):
+                raise ScenarioError(f"{source}: obstacles[{i}] lies outside the unit cube")
+
+    @property
+    def voxel_size(self) -> float:
+        """Edge length of one voxel."""
+        return 1.0 / self.resolution
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and rename."""
+    atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        Path(tmp).replace(path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _vector(value: Any, n: int, where: str) -> list[float]:
+    if not isinstance(value, list | tuple) or len(value) != n:
+        raise ScenarioError(f"{where}: expected a list of {n} numbers, got {value!r}")
+    return [_number(v, where) for v in value]
+
+
+def _list(value: Any, where: str) -> list[Any]:
+    if not isinstance(value, list | tuple):
+        raise ScenarioError(f"{where}: expected a list, got {type(value).__name__}")
+    return list(value)
+
+
+def _keys(value: Any, required: set[str], where: str) -> None:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: expected a mapping, got {value!r}")
+    missing = sorted(required - set(value))
+    if missing:
+        raise ScenarioError(f"{where}: missing key {missing[0]!r}")
+    extra = sorted(set(value) - required)
+    if extra:
+        raise ScenarioError(f"{where}: unknown key {extra[0]!r}")

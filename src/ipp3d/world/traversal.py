@@ -1,0 +1,127 @@
+"""Exact voxel traversal of straight segments (Amanatides & Woo) and segment checks.
+
+A segment passes through a voxel if it shares a point of positive length with it; the
+traversal lists those voxels in order. Both the collision count (against the true grid)
+and the reachability test of the dynamic graph (against the belief map) use it, so a
+segment the planner deems known-free can never be counted as a collision.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_INF = 1e30
+
+
+@numba.njit(cache=True, nogil=True)
+def traverse_segment(p0: np.ndarray, p1: np.ndarray, res: int, out: np.ndarray) -> int:
+    """Write the voxels crossed by segment ``p0 -> p1`` (unit-cube coords) into ``out``.
+
+    ``out`` must have shape ``(>= 3 * res + 3, 3)``; returns the number of voxels written.
+    Voxels outside the grid are skipped (the segment is clipped to the workspace).
+    """
+    ox = p0[0] * res
+    oy = p0[1] * res
+    oz = p0[2] * res
+    dx = (p1[0] - p0[0]) * res
+    dy = (p1[1] - p0[1]) * res
+    dz = (p1[2] - p0[2]) * res
+    ix = min(max(int(np.floor(ox)), 0), res - 1)
+    iy = min(max(int(np.floor(oy)), 0), res - 1)
+    iz = min(max(int(np.floor(oz)), 0), res - 1)
+    ex = min(max(int(np.floor(ox + dx)), 0), res - 1)
+    ey = min(max(int(np.floor(oy + dy)), 0), res - 1)
+    ez = min(max(int(np.floor(oz + dz)), 0), res - 1)
+    sx = 1 if dx > 0 else (-1 if dx < 0 else 0)
+    sy = 1 if dy > 0 else (-1 if dy < 0 else 0)
+    sz = 1 if dz > 0 else (-1 if dz < 0 else 0)
+    tdx = abs(1.0 / dx) if dx != 0 else _INF
+    tdy = abs(1.0 / dy) if dy != 0 else _INF
+    tdz = abs(1.0 / dz) if dz != 0 else _INF
+    tmx = ((ix + 1 - ox) if sx > 0 else (ox - ix)) * tdx if sx != 0 else _INF
+    tmy = ((iy + 1 - oy) if sy > 0 else (oy - iy)) * tdy if sy != 0 else _INF
+    tmz = ((iz + 1 - oz) if sz > 0 else (oz - iz)) * tdz if sz != 0 else _INF
+    n = 0
+    limit = out.shape[0]
+    while n < limit:
+        out[n, 0] = ix
+        out[n, 1] = iy
+        out[n, 2] = iz
+        n += 1
+        if ix == ex and iy == ey and iz == ez:
+            break
+        if tmx <= tmy and tmx <= tmz:
+            if tmx >= 1.0:
+                break
+            ix += sx
+            tmx += tdx
+        elif tmy <= tmz:
+            if tmy >= 1.0:
+                break
+            iy += sy
+            tmy += tdy
+        else:
+            if tmz >= 1.0:
+                break
+            iz += sz
+            tmz += tdz
+        if ix < 0 or iy < 0 or iz < 0 or ix >= res or iy >= res or iz >= res:
+            break
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_blocked(
+    labels: np.ndarray, p0: np.ndarray, p1: np.ndarray, free: int, buf: np.ndarray
+) -> bool:
+    """Whether any voxel crossed by ``p0 -> p1`` has a label other than ``free``."""
+    n = traverse_segment(p0, p1, labels.shape[0], buf)
+    for k in range(n):
+        if labels[buf[k, 0], buf[k, 1], buf[k, 2]] != free:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_clear_with_margin(
+    labels: np.ndarray,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    free: int,
+    unknown: int,
+    margin: int,
+    buf: np.ndarray,
+) -> bool:
+    """Whether ``p0 -> p1`` crosses only ``free`` voxels with no obstacle within ``margin``.
+
+    Every crossed voxel must be known free; every voxel within ``margin`` voxels
+    (Chebyshev distance) of a crossed voxel must be free or unknown, i.e. not a known
+    obstacle. Voxels outside the grid count as clear for the margin.
+    """
+    res = labels.shape[0]
+    n = traverse_segment(p0, p1, res, buf)
+    for k in range(n):
+        i, j, l = buf[k, 0], buf[k, 1], buf[k, 2]
+        if labels[i, j, l] != free:
+            return False
+        if margin > 0:
+            for a in range(max(i - margin, 0), min(i + margin + 1, res)):
+                for b in range(max(j - margin, 0), min(j + margin + 1, res)):
+                    for c in range(max(l - margin, 0), min(l + margin + 1, res)):
+                        v = labels[a, b, c]
+                        if v != free and v != unknown:
+                            return False
+    return True
+
+
+def traversal_buffer(res: int) -> np.ndarray:
+    """A scratch buffer large enough for any segment traversal in a ``res`` grid."""
+    return np.empty((3 * res + 3, 3), dtype=np.int64)
+
+
+def segment_voxels(p0: np.ndarray, p1: np.ndarray, res: int) -> np.ndarray:
+    """The voxels crossed by a segment, as an ``n x 3`` array (convenience wrapper)."""
+    buf = traversal_buffer(res)
+    n = traverse_segment(np.asarray(p0, float), np.asarray(p1, float), res, buf)
+    return buf[:n].copy()
