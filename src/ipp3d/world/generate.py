@@ -101,7 +101,7 @@ def _orchard(
     heights = rng.uniform(*config.height_range, size=len(centres))
     trees = tuple(
         Tree((float(c[0]), float(c[1])), config.tree_width, float(h))
-        for c, h in zip(centres, heights)
+        for c, h in zip(centres, heights, strict=True)
     )
     bare = Scenario(
         resolution=config.resolution,
@@ -148,7 +148,7 @@ def _place_targets(
     counts = rng.multinomial(n_targets, weights)
     chosen = []
     leftover = 0
-    for tree_slots, count in zip(slots, counts):
+    for tree_slots, count in zip(slots, counts, strict=True):
         order = rng.permutation(len(tree_slots))
         picked = 0
         for j in order:

@@ -130,7 +130,7 @@ class Scenario:
             _keys(o, {"min", "max"}, where)
             lo = _vector(o["min"], 3, f"{where}.min")
             hi = _vector(o["max"], 3, f"{where}.max")
-            if any(a >= b for a, b in zip(lo, hi)):
+            if any(a >= b for a, b in zip(lo, hi, strict=True)):
                 raise ScenarioError(f"{where}: min must be < max on every axis")
             obstacles.append(Obstacle(tuple(lo), tuple(hi)))
         targets = []

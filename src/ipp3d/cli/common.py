@@ -1,0 +1,76 @@
+"""Argument helpers shared by the commands."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from ipp3d.errors import ConfigError, Ipp3dError
+from ipp3d.mission.config import MissionConfig
+from ipp3d.world.generate import OrchardConfig, grid_orchard, random_orchard
+from ipp3d.world.scenario import Scenario
+
+SCENARIOS = {"random": random_orchard, "grid": grid_orchard}
+"""Generated scenario families selectable with ``--scenario``."""
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def seed_int(text: str) -> int:
+    """argparse type: a non-negative integer seed."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """``--config FILE`` and repeated ``--set key=value`` overrides."""
+    p.add_argument("--config", type=Path, help="mission config YAML (see configs/)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field, e.g. --set graph.k=30 (repeatable)",
+    )
+
+
+def load_mission_config(args: argparse.Namespace) -> MissionConfig:
+    """The mission config from ``--config`` and ``--set``."""
+    config = MissionConfig.from_yaml(args.config) if args.config else MissionConfig()
+    return config.with_overrides(args.overrides)
+
+
+def make_scenario(
+    name: str, seed: int, orchard: OrchardConfig, scenario_file: Path | None = None
+) -> Scenario:
+    """A scenario from a file, or generated from a family name and a seed."""
+    if scenario_file is not None:
+        return Scenario.load(scenario_file)
+    try:
+        generate = SCENARIOS[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown scenario {name!r} (available: {', '.join(SCENARIOS)})"
+        ) from None
+    try:
+        return generate(seed, orchard)
+    except ValueError as exc:
+        if isinstance(exc, Ipp3dError):
+            raise
+        raise ConfigError(str(exc)) from None

@@ -1,0 +1,136 @@
+"""``ipp3d mission``: fly one mission and write its summary, trajectory and pictures."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+from tqdm import tqdm
+
+from ipp3d.cli.common import (
+    SCENARIOS,
+    add_config_args,
+    load_mission_config,
+    make_scenario,
+    positive_float,
+    seed_int,
+)
+from ipp3d.errors import ConfigError
+from ipp3d.evaluation.outputs import write_csv, write_json
+from ipp3d.evaluation.runner import TRAJECTORY_COLUMNS, run_mission
+from ipp3d.mission.mission import Mission
+from ipp3d.planners import available_planners, make_planner
+from ipp3d.world.scenario import atomic_write_text
+from ipp3d.world.world import World
+
+
+def parse_options(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` planner options (values parsed as YAML)."""
+    options: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"planner option {item!r}: expected KEY=VALUE")
+        options[key] = yaml.safe_load(raw)
+    return options
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the command."""
+    p = sub.add_parser("mission", help="run one mission and write its outputs")
+    p.add_argument("--planner", default="greedy", help=f"one of: {', '.join(available_planners())}")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
+    p.add_argument("--seed", type=seed_int, default=0, help="fixes the world and the mission")
+    p.add_argument("--budget", type=positive_float, default=10.0)
+    p.add_argument("--out", type=Path, default=Path("out"))
+    p.add_argument("--scenario-file", type=Path, help="JSON/YAML scenario instead of --scenario")
+    p.add_argument("--path", type=Path, help="waypoint file (CSV/JSON) for --planner waypoints")
+    p.add_argument("--gif", action="store_true", help="also write mission.gif step by step")
+    p.add_argument("--no-occlusion", action="store_true", help="see-through sensor mode")
+    p.add_argument(
+        "--planner-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="planner config field (repeatable)",
+    )
+    add_config_args(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate every input, fly the mission, then write the outputs."""
+    config = load_mission_config(args)
+    config = config.replace(budget=args.budget)
+    if args.no_occlusion:
+        config = config.replace(sensor=config.sensor.replace(occlusion=False))
+    options = parse_options(args.planner_option)
+    if args.path is not None:
+        if args.planner != "waypoints":
+            raise ConfigError("--path is only used by --planner waypoints")
+        options["path"] = str(args.path)
+    planner = make_planner(args.planner, options)
+    scenario = make_scenario(args.scenario, args.seed, config.orchard, args.scenario_file)
+    world = World(scenario)
+    scenario_label = f"file:{args.scenario_file}" if args.scenario_file else args.scenario
+
+    animator = None
+    if args.gif:
+        from ipp3d.viz.plot import MissionAnimator
+
+        animator = MissionAnimator(
+            world, title=f"{args.planner} on {scenario.name or scenario_label}"
+        )
+
+    bar = tqdm(
+        total=round(config.budget, 3),
+        desc=f"mission ({args.planner})",
+        unit="budget",
+        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} [{elapsed}<{remaining}, {rate_fmt}]",
+    )
+
+    def on_step(mission: Mission) -> None:
+        bar.n = round(mission.budget_used, 3)
+        bar.set_postfix(found=f"{mission.discovered_pct:.1f}%", refresh=False)
+        bar.refresh()
+        if animator is not None:
+            animator.capture(mission)
+
+    try:
+        result = run_mission(
+            world, planner, config, seed=args.seed, record_graphs=False, on_step=on_step
+        )
+    finally:
+        bar.close()
+
+    summary = result.summary(planner=args.planner, scenario=scenario_label, seed=args.seed)
+    summary["occlusion"] = config.sensor.occlusion
+    summary["world"] = scenario.name
+    if scenario.metric_scale is not None:
+        scale = float(math.prod(scenario.metric_scale) ** (1 / 3))
+        summary["metric_scale_m_per_unit"] = list(scenario.metric_scale)
+        summary["path_length_m_approx"] = round(result.mission.budget_used * scale, 3)
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    from ipp3d.viz.plot import plot_mission
+
+    plot_mission(
+        result, out / "mission.png", title=f"{args.planner} on {scenario.name or scenario_label}"
+    )
+    if animator is not None:
+        animator.save_gif(out / "mission.gif")
+    write_csv(out / "trajectory.csv", TRAJECTORY_COLUMNS, result.trajectory)
+    scenario.save(out / "scenario.json")
+    atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
+    write_json(out / "summary.json", summary)
+    print(
+        f"{args.planner}: {summary['discovered_pct']:.1f}% of {summary['targets_total']} targets "
+        f"found, budget {summary['budget_used']:.2f}/{summary['budget']:.2f}, "
+        f"{summary['steps']} steps, {summary['collisions']} collisions, "
+        f"replan {summary['replan_ms_median']:.2f} ms (median) -> {out}/"
+    )
+    return 0

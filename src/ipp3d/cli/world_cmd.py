@@ -1,0 +1,35 @@
+"""``ipp3d world``: write a generated scenario to a JSON/YAML file to inspect or edit."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ipp3d.cli.common import (
+    SCENARIOS,
+    add_config_args,
+    load_mission_config,
+    make_scenario,
+    seed_int,
+)
+from ipp3d.world.world import World
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the command."""
+    p = sub.add_parser("world", help="export a generated scenario file")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="file ending in .json or .yaml")
+    add_config_args(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate, validate and save."""
+    config = load_mission_config(args)
+    scenario = make_scenario(args.scenario, args.seed, config.orchard)
+    World(scenario)
+    scenario.save(args.out)
+    print(f"wrote {args.out} ({len(scenario.trees)} trees, {len(scenario.targets)} targets)")
+    return 0

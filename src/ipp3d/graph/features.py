@@ -1,0 +1,47 @@
+"""Node features of the dynamic graph, as seen by learned policies and the gym env.
+
+Row ``i`` describes node ``i`` (padding rows are zero)::
+
+    [x, y, z, cos(yaw), sin(yaw), m(a), k(a, a), cost(a) / B, (B_r - cost(a)) / B]
+
+with ``B`` the mission budget and ``B_r`` the budget remaining now, so the last column is
+the budget left after taking the action (the planning state of the paper).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ipp3d.graph.dynamic_graph import DynamicGraph
+
+NODE_FEATURES = ("x", "y", "z", "cos_yaw", "sin_yaw", "mean", "var", "cost", "budget_after")
+"""Column names of :func:`node_features`."""
+N_NODE_FEATURES = len(NODE_FEATURES)
+FEATURE_BOUND = 10.0
+"""Features are clipped into ``[-FEATURE_BOUND, FEATURE_BOUND]`` (a finite observation box)."""
+
+
+def node_features(
+    graph: DynamicGraph,
+    mean: np.ndarray,
+    var: np.ndarray,
+    remaining_budget: float,
+    budget: float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Fill (or allocate) the ``L x 9`` float32 feature matrix of ``graph``."""
+    n_nodes = graph.poses.shape[0]
+    if out is None:
+        out = np.zeros((n_nodes, N_NODE_FEATURES), dtype=np.float32)
+    n = graph.n_valid
+    p = graph.poses[:n]
+    out[:n, 0:3] = p[:, :3]
+    out[:n, 3] = np.cos(p[:, 3])
+    out[:n, 4] = np.sin(p[:, 3])
+    out[:n, 5] = mean[:n]
+    out[:n, 6] = var[:n]
+    out[:n, 7] = graph.cost[:n] / budget
+    out[:n, 8] = (remaining_budget - graph.cost[:n]) / budget
+    np.clip(out[:n], -FEATURE_BOUND, FEATURE_BOUND, out=out[:n])
+    out[n:] = 0.0
+    return out

@@ -1,0 +1,173 @@
+"""Gymnasium environment around :class:`~ipp3d.mission.Mission` for RL users.
+
+Importing this module registers ``ipp3d/DynamicGraphIPP-v0``::
+
+    import gymnasium as gym
+    import ipp3d.mission.gym_env  # noqa: F401  (registers the id)
+    env = gym.make("ipp3d/DynamicGraphIPP-v0", scenario="grid")
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ipp3d.errors import ConfigError
+from ipp3d.graph.features import FEATURE_BOUND, N_NODE_FEATURES, node_features
+from ipp3d.mission.config import MissionConfig
+from ipp3d.mission.mission import Mission
+from ipp3d.world.generate import grid_orchard, random_orchard
+from ipp3d.world.scenario import Scenario
+from ipp3d.world.world import World
+
+ENV_ID = "ipp3d/DynamicGraphIPP-v0"
+_SEED_BOUND = 2**31 - 1
+MAX_BUDGET = 1000.0
+"""Upper bound of the budget in the observation space."""
+
+
+class DynamicGraphIPPEnv(gym.Env):
+    """Informative path planning on the dynamic graph.
+
+    ## Action Space
+    ``Discrete(L)`` with ``L = (K + 1) |D|``: the node index of the current dynamic graph.
+    Use ``obs["action_mask"]`` (or :meth:`action_masks`) to pick legal nodes only.
+
+    ## Observation Space
+    A ``Dict``: ``nodes`` (``L x 9`` float32 node features, see
+    :mod:`ipp3d.graph.features`), ``action_mask`` (``L`` int8, 1 = legal) and ``budget``
+    (``[remaining / B, B]`` float32).
+
+    ## Rewards
+    ``alpha * r_e + delta * r_u`` (SPEC section 4); ``info`` carries both parts.
+
+    ## Starting State
+    The scenario's start pose after a 360-degree scan; a new world per episode (drawn
+    from the reset seed) unless ``world_seed`` or ``scenario_file`` fixes it; the budget
+    is uniform in ``budget_range``.
+
+    ## Episode End
+    Terminated when no legal action remains; truncated after ``max_steps`` env steps.
+    An illegal action changes nothing, gives reward 0 and sets ``info["illegal_action"]``.
+
+    ## Arguments
+    ``scenario`` ("grid" training layout or "random" test layout), ``config``
+    (:class:`MissionConfig`), ``budget_range`` (low, high), ``world_seed``,
+    ``scenario_file``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(
+        self,
+        scenario: Literal["grid", "random"] = "grid",
+        config: MissionConfig | None = None,
+        budget_range: tuple[float, float] = (7.0, 9.0),
+        world_seed: int | None = None,
+        scenario_file: str | None = None,
+    ) -> None:
+        if scenario not in ("grid", "random"):
+            raise ConfigError(f"scenario must be 'grid' or 'random', got {scenario!r}")
+        lo, hi = budget_range
+        if not 0 < lo <= hi <= MAX_BUDGET:
+            raise ConfigError(f"budget_range must satisfy 0 < low <= high, got {budget_range}")
+        self.scenario = scenario
+        self.config = config or MissionConfig()
+        self.budget_range = (float(lo), float(hi))
+        self.world_seed = world_seed
+        self._fixed_world = World(Scenario.load(scenario_file)) if scenario_file else None
+        n_nodes = self.config.graph.n_nodes
+        self.action_space = spaces.Discrete(n_nodes)
+        self.observation_space = spaces.Dict(
+            {
+                "nodes": spaces.Box(
+                    -FEATURE_BOUND, FEATURE_BOUND, (n_nodes, N_NODE_FEATURES), np.float32
+                ),
+                "action_mask": spaces.MultiBinary(n_nodes),
+                "budget": spaces.Box(
+                    np.zeros(2, np.float32), np.array([1.0, MAX_BUDGET], np.float32)
+                ),
+            }
+        )
+        self.mission: Mission | None = None
+        self._env_steps = 0
+
+    def _world(self) -> World:
+        if self._fixed_world is not None:
+            return self._fixed_world
+        seed = (
+            self.world_seed
+            if self.world_seed is not None
+            else int(self.np_random.integers(_SEED_BOUND))
+        )
+        make = grid_orchard if self.scenario == "grid" else random_orchard
+        return World(make(seed, self.config.orchard))
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        m = self.mission
+        assert m is not None
+        nodes = node_features(m.graph, m.graph_mean, m.graph_var, m.remaining_budget, m.budget)
+        return {
+            "nodes": nodes,
+            "action_mask": m.graph.legal.astype(np.int8),
+            "budget": np.array([m.remaining_budget / m.budget, m.budget], dtype=np.float32),
+        }
+
+    def _info(self, **extra: Any) -> dict[str, Any]:
+        m = self.mission
+        assert m is not None
+        return {
+            "discovered_pct": m.discovered_pct,
+            "targets_found": m.targets_found,
+            "budget_used": m.budget_used,
+            "collisions": m.collisions,
+            **extra,
+        }
+
+    def action_masks(self) -> np.ndarray:
+        """Boolean mask of legal actions (the convention of maskable PPO libraries)."""
+        assert self.mission is not None
+        return self.mission.graph.legal.copy()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        world = self._world()
+        budget = float(self.np_random.uniform(*self.budget_range))
+        mission_seed = int(self.np_random.integers(_SEED_BOUND))
+        self.mission = Mission(world, self.config, seed=mission_seed, budget=budget)
+        self._env_steps = 0
+        return self._obs(), self._info()
+
+    def step(self, action: int) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        m = self.mission
+        if m is None:
+            raise RuntimeError("call reset() before step()")
+        self._env_steps += 1
+        a = int(action)
+        if not 0 <= a < m.graph.legal.shape[0] or not m.graph.legal[a] or m.done:
+            truncated = self._env_steps >= self.config.max_steps
+            return self._obs(), 0.0, m.terminated, truncated, self._info(illegal_action=True)
+        result = m.step(a)
+        r = result.reward
+        info = self._info(
+            illegal_action=False,
+            reward_exploration=r.exploration,
+            reward_targets=r.targets,
+            collided=result.collided,
+        )
+        truncated = m.truncated or self._env_steps >= self.config.max_steps
+        return self._obs(), float(r.total), m.terminated, truncated and not m.terminated, info
+
+
+def register_envs() -> None:
+    """Register the environment id with gymnasium (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point=f"{__name__}:DynamicGraphIPPEnv")
+
+
+register_envs()

@@ -1,0 +1,52 @@
+"""The gymnasium environment: API compliance and masks."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils.env_checker import check_env
+
+import ipp3d.mission.gym_env as gym_env
+from ipp3d.mission import MissionConfig
+
+
+def test_registered_and_passes_check_env() -> None:
+    env = gym.make(gym_env.ENV_ID, config=MissionConfig(budget=1.0), budget_range=(1.0, 1.5))
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_masked_random_episode_ends_and_reports() -> None:
+    env = gym_env.DynamicGraphIPPEnv(scenario="random", budget_range=(1.0, 1.0))
+    obs, info = env.reset(seed=3)
+    assert obs["nodes"].shape == (84, 9)
+    rng = np.random.default_rng(0)
+    total = 0.0
+    for _ in range(300):
+        legal = np.flatnonzero(obs["action_mask"])
+        obs, reward, terminated, truncated, info = env.step(int(rng.choice(legal)))
+        assert not info["illegal_action"]
+        total += reward
+        if terminated or truncated:
+            break
+    assert terminated
+    assert info["budget_used"] <= 1.0 + 1e-12
+    assert info["collisions"] == 0
+    assert total > 0
+
+
+def test_illegal_action_changes_nothing() -> None:
+    env = gym_env.DynamicGraphIPPEnv(budget_range=(2.0, 2.0))
+    obs, _ = env.reset(seed=0)
+    illegal = int(np.flatnonzero(obs["action_mask"] == 0)[0])
+    obs2, reward, terminated, truncated, info = env.step(illegal)
+    assert info["illegal_action"]
+    assert reward == 0.0
+    np.testing.assert_array_equal(obs["nodes"], obs2["nodes"])
+
+
+def test_reset_seed_reproducible() -> None:
+    env = gym_env.DynamicGraphIPPEnv()
+    a, _ = env.reset(seed=11)
+    b, _ = env.reset(seed=11)
+    np.testing.assert_array_equal(a["nodes"], b["nodes"])

@@ -1,0 +1,428 @@
+"""Scenarios (file format, validation), generated orchards and rasterisation."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ipp3d.errors import ScenarioError
+from ipp3d.world import Obstacle, Pose, Scenario, Tree, World, grid_orchard, random_orchard
+from ipp3d.world.voxels import FREE, OCCUPIED, TARGET, box_slices, voxel_index
+
+SPEC_EXAMPLE = {
+    "resolution": 50,
+    "expected_targets": 225,
+    "start": [0.0, 0.0, 0.0, 1.5708],
+    "trees": [{"center": [0.5, 0.5], "width": 0.06, "height": 0.8}],
+    "obstacles": [{"min": [0.2, 0.2, 0.0], "max": [0.25, 0.6, 0.5]}],
+    "targets": [[0.47, 0.5, 0.4]],
+}
+
+FACES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+
+
+def _example() -> dict:
+    return copy.deepcopy(SPEC_EXAMPLE)
+
+
+def _write_json(tmp_path, data, name="scene.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _assert_same_scenario(a: Scenario, b: Scenario) -> None:
+    assert a.to_dict() == b.to_dict()
+    assert a.resolution == b.resolution
+    assert a.expected_targets == b.expected_targets
+    assert a.start == b.start
+    assert a.trees == b.trees
+    assert a.obstacles == b.obstacles
+    np.testing.assert_array_equal(a.targets, b.targets)
+    assert a.name == b.name
+    assert a.metric_scale == b.metric_scale
+
+
+def _tree_mask(scenario: Scenario) -> np.ndarray:
+    res = scenario.resolution
+    mask = np.zeros((res, res, res), dtype=bool)
+    for tree in scenario.trees:
+        mask[box_slices(*tree.box, res)] = True
+    return mask
+
+
+# -- the file format ---------------------------------------------------------------------
+
+
+def test_spec_example_loads(tmp_path):
+    scenario = Scenario.load(_write_json(tmp_path, SPEC_EXAMPLE))
+    assert scenario.resolution == 50
+    assert scenario.expected_targets == 225.0
+    assert scenario.start == pytest.approx((0.0, 0.0, 0.0, 1.5708))
+    assert scenario.trees == (Tree((0.5, 0.5), 0.06, 0.8),)
+    assert scenario.obstacles == (Obstacle((0.2, 0.2, 0.0), (0.25, 0.6, 0.5)),)
+    np.testing.assert_array_equal(scenario.targets, [[0.47, 0.5, 0.4]])
+
+    world = World(scenario)
+    assert world.n_targets == 1
+    tx, ty, tz = world.target_voxels[0]
+    assert (tx, ty, tz) == (23, 25, 20)
+    assert world.labels[tx, ty, tz] == TARGET
+    assert world.target_index[tx, ty, tz] == 0
+    assert np.count_nonzero(world.target_index >= 0) == 1
+    # tree: x, y in voxels 24..26, z in 0..39; obstacle: x 10..12, y 10..29, z 0..24
+    assert np.all(world.labels[24:27, 24:27, 0:40] == OCCUPIED)
+    assert world.labels[24, 24, 40] == FREE
+    assert np.all(world.labels[10:13, 10:30, 0:25] == OCCUPIED)
+    assert world.labels[13, 20, 10] == FREE
+    assert world.labels[11, 30, 10] == FREE
+    assert world.labels[11, 20, 25] == FREE
+    n_occupied = np.count_nonzero(world.labels == OCCUPIED)
+    assert n_occupied == 3 * 3 * 40 + 3 * 20 * 25
+    assert world.labels[0, 0, 0] == FREE
+
+
+@pytest.mark.parametrize("suffix", [".json", ".yaml", ".yml"])
+def test_round_trip_generated(tmp_path, suffix):
+    original = random_orchard(3)
+    path = tmp_path / f"orchard{suffix}"
+    original.save(path)
+    loaded = Scenario.load(path)
+    _assert_same_scenario(original, loaded)
+    assert loaded.name == "random-3"
+    np.testing.assert_array_equal(World(loaded).labels, World(original).labels)
+
+
+@pytest.mark.parametrize("suffix", [".json", ".yaml"])
+def test_round_trip_with_optional_fields(tmp_path, suffix):
+    data = _example()
+    data["name"] = "my orchard"
+    data["metric_scale"] = [95.0, 95.0, 18.0]
+    original = Scenario.from_dict(data)
+    path = tmp_path / f"s{suffix}"
+    original.save(path)
+    loaded = Scenario.load(path)
+    _assert_same_scenario(original, loaded)
+    assert loaded.metric_scale == (95.0, 95.0, 18.0)
+    # saving again produces the same file
+    path2 = tmp_path / f"s2{suffix}"
+    loaded.save(path2)
+    assert path2.read_text() == path.read_text()
+
+
+def test_save_leaves_no_temporary_files(tmp_path):
+    random_orchard(0).save(tmp_path / "a.json")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
+
+
+def test_optional_lists_default_to_empty():
+    scenario = Scenario.from_dict({"resolution": 20, "expected_targets": 5, "start": [0, 0, 0, 0]})
+    assert scenario.trees == ()
+    assert scenario.obstacles == ()
+    assert scenario.targets.shape == (0, 3)
+    world = World(scenario)
+    assert np.all(world.labels == FREE)
+    assert world.n_targets == 0
+
+
+def test_start_yaw_is_wrapped():
+    data = _example()
+    data["start"] = [0.0, 0.0, 0.0, -math.pi / 2]
+    scenario = Scenario.from_dict(data)
+    assert scenario.start.yaw == pytest.approx(3 * math.pi / 2)
+
+
+# -- malformed files ---------------------------------------------------------------------
+
+
+def _mutated(path_and_value):
+    """Apply ('a.b.0.c', value) to a copy of the example; value None deletes."""
+    data = _example()
+    keys, value = path_and_value
+    node = data
+    parts = keys.split(".")
+    for part in parts[:-1]:
+        node = node[int(part)] if part.isdigit() else node[part]
+    last = int(parts[-1]) if parts[-1].isdigit() else parts[-1]
+    if value is _DELETE:
+        del node[last]
+    else:
+        node[last] = value
+    return data
+
+
+_DELETE = object()
+
+
+@pytest.mark.parametrize(
+    ("change", "needles"),
+    [
+        (("resolution", _DELETE), ["missing", "resolution"]),
+        (("expected_targets", _DELETE), ["missing", "expected_targets"]),
+        (("start", _DELETE), ["missing", "start"]),
+        (("trees.0.height", _DELETE), ["missing", "trees[0]", "height"]),
+        (("obstacles.0.max", _DELETE), ["missing", "obstacles[0]", "max"]),
+        (("resolution", "50"), ["resolution"]),
+        (("resolution", 50.5), ["resolution"]),
+        (("resolution", True), ["resolution"]),
+        (("resolution", 2), ["resolution"]),
+        (("expected_targets", "many"), ["expected_targets"]),
+        (("expected_targets", 0), ["expected_targets"]),
+        (("start", [0.0, 0.0, 0.0]), ["start"]),
+        (("start", "origin"), ["start"]),
+        (("start", [0.0, 0.0, "low", 0.0]), ["start"]),
+        (("trees", {"center": [0.5, 0.5]}), ["trees"]),
+        (("trees.0", [0.5, 0.5, 0.06, 0.8]), ["trees[0]"]),
+        (("trees.0.width", "wide"), ["trees[0].width"]),
+        (("trees.0.center", [0.5]), ["trees[0].center"]),
+        (("trees.0.width", -0.06), ["trees[0]", "width"]),
+        (("trees.0.height", float("nan")), ["trees[0].height"]),
+        (("obstacles.0.min", [0.3, 0.2, 0.0]), ["obstacles[0]", "min"]),
+        (("targets.0", [0.47, 0.5]), ["targets[0]"]),
+        (("targets.0", [0.47, None, 0.4]), ["targets[0]"]),
+        (("targets", 3), ["targets"]),
+        (("metric_scale", [1.0, 0.0, 1.0]), ["metric_scale"]),
+        (("name", 7), ["name"]),
+        (("colour", "green"), ["unknown", "colour"]),
+        (("trees.0.radius", 0.1), ["unknown", "trees[0]", "radius"]),
+        (("obstacles.0.label", "barn"), ["unknown", "obstacles[0]", "label"]),
+        (("targets.0", [1.2, 0.5, 0.4]), ["targets[0]", "outside"]),
+        (("targets.0", [0.5, 0.5, -0.01]), ["targets[0]", "outside"]),
+        (("start", [0.0, 1.5, 0.0, 0.0]), ["start", "outside"]),
+        (("trees.0.center", [1.5, 0.5]), ["trees[0]", "outside"]),
+        (("trees.0.height", 1.5), ["trees[0]", "outside"]),
+        (("obstacles.0.min", [1.2, 1.2, 1.2]), ["obstacles[0]"]),
+    ],
+)
+def test_malformed_scenario_names_field(tmp_path, change, needles):
+    data = _mutated(change)
+    with pytest.raises(ScenarioError) as info:
+        Scenario.from_dict(data)
+    message = str(info.value)
+    for needle in needles:
+        assert needle in message, message
+    # the same error through a file names the file too
+    path = _write_json(tmp_path, data)
+    with pytest.raises(ScenarioError) as info:
+        Scenario.load(path)
+    assert str(path) in str(info.value)
+    for needle in needles:
+        assert needle in str(info.value)
+
+
+def test_top_level_must_be_mapping(tmp_path):
+    path = _write_json(tmp_path, [1, 2, 3])
+    with pytest.raises(ScenarioError, match="mapping"):
+        Scenario.load(path)
+
+
+def test_bad_json_syntax(tmp_path):
+    path = tmp_path / "broken.json"
+    path.write_text('{"resolution": 50, "start": [0, 0, 0, 0],')
+    with pytest.raises(ScenarioError, match="not valid JSON") as info:
+        Scenario.load(path)
+    assert str(path) in str(info.value)
+
+
+def test_bad_yaml_syntax(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("resolution: [50\nstart: {0, 0\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        Scenario.load(path)
+
+
+@pytest.mark.parametrize("name", ["scene.txt", "scene", "scene.json.bak"])
+def test_bad_extension(tmp_path, name):
+    path = tmp_path / name
+    path.write_text(json.dumps(SPEC_EXAMPLE))
+    with pytest.raises(ScenarioError, match=r"\.json, \.yaml or \.yml"):
+        Scenario.load(path)
+    with pytest.raises(ScenarioError, match=r"\.json, \.yaml or \.yml"):
+        Scenario.from_dict(SPEC_EXAMPLE).save(tmp_path / f"out-{name}")
+    assert not (tmp_path / f"out-{name}").exists()
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match="cannot read"):
+        Scenario.load(tmp_path / "nope.json")
+
+
+@pytest.mark.parametrize(
+    "start",
+    [
+        [0.5, 0.5, 0.1, 0.0],  # inside the tree
+        [0.22, 0.4, 0.2, 0.0],  # inside the box obstacle
+        [0.47, 0.5, 0.4, 0.0],  # on the target
+    ],
+)
+def test_start_inside_something_fails_in_world(start):
+    data = _example()
+    data["start"] = start
+    scenario = Scenario.from_dict(data)  # geometric consistency is checked by World
+    with pytest.raises(ScenarioError, match="start"):
+        World(scenario)
+
+
+def test_start_next_to_tree_is_fine():
+    data = _example()
+    data["start"] = [0.5, 0.5, 0.81, 0.0]  # just above the crown
+    world = World(Scenario.from_dict(data))
+    assert world.labels[tuple(voxel_index(world.scenario.start.position, 50))] == FREE
+
+
+def test_two_targets_in_one_voxel():
+    data = _example()
+    data["targets"] = [[0.1, 0.1, 0.1], [0.47, 0.5, 0.4], [0.471, 0.505, 0.41]]
+    scenario = Scenario.from_dict(data)
+    with pytest.raises(ScenarioError, match=r"targets\[1\] and targets\[2\]"):
+        World(scenario)
+    # neighbouring voxels are fine
+    data["targets"] = [[0.47, 0.5, 0.4], [0.47, 0.5, 0.42]]
+    assert World(Scenario.from_dict(data)).n_targets == 2
+
+
+# -- generated orchards ------------------------------------------------------------------
+
+GENERATORS = [random_orchard, grid_orchard]
+SEEDS = [0, 1, 7, 123]
+
+
+@pytest.mark.parametrize("generate", GENERATORS)
+def test_generator_deterministic_per_seed(generate):
+    a, b = generate(5), generate(5)
+    _assert_same_scenario(a, b)
+    c = generate(6)
+    assert c.to_dict() != a.to_dict()
+    assert not np.array_equal(
+        np.array([t.height for t in a.trees]), np.array([t.height for t in c.trees])
+    )
+
+
+def test_generator_does_not_touch_global_rng():
+    state = np.random.get_state()
+    random_orchard(2)
+    grid_orchard(2)
+    after = np.random.get_state()
+    assert state[0] == after[0]
+    np.testing.assert_array_equal(state[1], after[1])
+
+
+def test_random_layouts_differ_across_seeds():
+    centres = [tuple(t.center for t in random_orchard(s).trees) for s in range(4)]
+    assert len(set(centres)) == 4
+
+
+def test_grid_layout_is_regular():
+    cs = (0.1, 0.3, 0.5, 0.7, 0.9)
+    for seed in (0, 1):
+        centres = {t.center for t in grid_orchard(seed).trees}
+        assert centres == {(x, y) for x in cs for y in cs}
+
+
+@pytest.mark.parametrize("generate", GENERATORS)
+@pytest.mark.parametrize("seed", SEEDS)
+def test_orchard_properties(generate, seed):
+    scenario = generate(seed)
+    res = scenario.resolution
+    assert res == 50
+    assert len(scenario.trees) == 25
+    assert 200 <= len(scenario.targets) <= 250
+    for tree in scenario.trees:
+        assert 0.2 <= tree.height <= 0.99
+        assert tree.width == pytest.approx(0.06)
+
+    world = World(scenario)  # raises if the start is blocked or targets share a voxel
+    assert world.labels[tuple(voxel_index(scenario.start.position, res))] == FREE
+    assert scenario.start == pytest.approx((0.0, 0.0, 0.0, math.pi / 2))
+
+    # footprints never overlap (nor touch): the voxel sets are pairwise disjoint
+    per_tree = [np.zeros((res, res), dtype=bool) for _ in scenario.trees]
+    for mask, tree in zip(per_tree, scenario.trees, strict=True):
+        sx, sy, _ = box_slices(*tree.box, res)
+        mask[sx, sy] = True
+        assert np.count_nonzero(mask) == 9
+    total = np.sum(per_tree, axis=0)
+    assert total.max() == 1
+    for i, a in enumerate(scenario.trees):
+        for b in scenario.trees[i + 1 :]:
+            gap = max(abs(a.center[0] - b.center[0]), abs(a.center[1] - b.center[1]))
+            assert gap > a.width
+
+    trees = _tree_mask(scenario)
+    assert np.array_equal(trees, world.labels == OCCUPIED)
+    # every target is in free space next to a tree (its canopy surface) and can be seen
+    vox = world.target_voxels
+    assert len({tuple(v) for v in vox}) == len(vox)
+    padded = np.pad(trees, 1, constant_values=False)
+    labels_padded = np.pad(world.labels, 1, constant_values=OCCUPIED)
+    for v in vox:
+        assert not trees[tuple(v)]
+        assert world.labels[tuple(v)] == TARGET
+        neighbours = v + 1 + FACES
+        assert padded[tuple(neighbours.T)].any(), f"target voxel {v} touches no tree"
+        assert (labels_padded[tuple(neighbours.T)] == FREE).any(), f"target {v} is buried"
+    # targets sit at voxel centres inside the cube
+    assert np.all((scenario.targets > 0) & (scenario.targets < 1))
+
+
+def test_targets_spread_over_several_trees():
+    scenario = random_orchard(11)
+    world = World(scenario)
+    trees = _tree_mask(scenario)
+    owners = set()
+    for v in world.target_voxels:
+        for i, tree in enumerate(scenario.trees):
+            sl = box_slices(*tree.box, 50)
+            lo = np.array([s.start for s in sl]) - 1
+            hi = np.array([s.stop for s in sl])
+            if np.all(v >= lo) and np.all(v <= hi) and trees[tuple(v)] == 0:
+                owners.add(i)
+    assert len(owners) >= 10
+
+
+# -- rasterisation -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("cx", [0.1, 0.3, 0.5, 0.511, 0.52, 0.5399, 0.8765])
+def test_tree_width_006_covers_3x3_voxels(cx):
+    tree = Tree((cx, 0.37), 0.06, 0.5)
+    scenario = Scenario(resolution=50, expected_targets=1, start=Pose(0, 0, 0, 0), trees=(tree,))
+    world = World(scenario)
+    occupied = world.labels == OCCUPIED
+    footprint = occupied[:, :, 0]
+    assert np.count_nonzero(footprint) == 9
+    xs, ys = np.nonzero(footprint)
+    assert xs.max() - xs.min() == 2
+    assert ys.max() - ys.min() == 2
+    # the footprint is centred on the tree: the middle voxel contains the centre
+    assert np.floor(cx * 50) == xs.min() + 1 or abs(cx * 50 - round(cx * 50)) < 1e-9
+    assert np.count_nonzero(occupied) == 9 * 25  # height 0.5 -> 25 layers
+    assert np.all(occupied[:, :, :25].sum(axis=(0, 1)) == 9)
+
+
+def test_rasterisation_snaps_to_nearest_plane():
+    # an obstacle from 0.205 to 0.295 covers voxels whose centres lie inside: 10..14
+    obstacle = Obstacle((0.205, 0.205, 0.0), (0.295, 0.215, 0.02))
+    scenario = Scenario(
+        resolution=50, expected_targets=1, start=Pose(0, 0, 0, 0), obstacles=(obstacle,)
+    )
+    occupied = np.argwhere(World(scenario).labels == OCCUPIED)
+    assert sorted(set(occupied[:, 0])) == [10, 11, 12, 13, 14]
+    assert sorted(set(occupied[:, 1])) == [10]
+    assert sorted(set(occupied[:, 2])) == [0]
+
+
+def test_other_resolution():
+    data = _example()
+    data["resolution"] = 25
+    data["start"] = [0.9, 0.9, 0.1, 0.0]
+    world = World(Scenario.from_dict(data))
+    assert world.labels.shape == (25, 25, 25)
+    footprint = (world.labels == OCCUPIED)[:, :, 0]
+    # width 0.06 = 1.5 voxels at 25: the tree box 0.47..0.53 -> planes 12..13
+    tree_cols = footprint[11:15, 11:15]
+    assert np.count_nonzero(tree_cols) >= 1
