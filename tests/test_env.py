@@ -39,7 +39,7 @@ def test_illegal_action_changes_nothing() -> None:
     env = gym_env.DynamicGraphIPPEnv(budget_range=(2.0, 2.0))
     obs, _ = env.reset(seed=0)
     illegal = int(np.flatnonzero(obs["action_mask"] == 0)[0])
-    obs2, reward, terminated, truncated, info = env.step(illegal)
+    obs2, reward, _terminated, _truncated, info = env.step(illegal)
     assert info["illegal_action"]
     assert reward == 0.0
     np.testing.assert_array_equal(obs["nodes"], obs2["nodes"])

@@ -113,7 +113,7 @@ class Config:
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
         except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+            raise ConfigError(f"{path}: not valid YAML ({yaml_error_line(exc)})") from None
         return cls.from_dict(data or {})
 
     def to_dict(self) -> dict[str, Any]:
@@ -153,6 +153,13 @@ class Config:
     def replace(self, **changes: Any) -> Self:
         """A validated copy with some fields changed."""
         return type(self).from_dict({**self.to_dict(), **changes})
+
+
+def yaml_error_line(exc: yaml.YAMLError) -> str:
+    """A one-line description of a YAML syntax error with its position."""
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    mark = getattr(exc, "problem_mark", None)
+    return f"{problem} at line {mark.line + 1}" if mark is not None else problem
 
 
 def require(condition: bool, message: str) -> None:

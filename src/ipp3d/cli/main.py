@@ -1,4 +1,4 @@
-"""The ``ipp3d`` command line: ``ipp3d mission``, ``ipp3d world``.
+"""The ``ipp3d`` command line: ``ipp3d mission``, ``ipp3d benchmark``, ``ipp3d world``.
 
 Errors caused by the user (bad arguments, files or config values) print one line,
 ``ipp3d: error: ...``, and exit with code 2; nothing is left half-written.
@@ -25,11 +25,12 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one sub-parser per command."""
-    from ipp3d.cli import mission_cmd, world_cmd
+    from ipp3d.cli import benchmark_cmd, mission_cmd, world_cmd
 
     parser = _Parser(prog="ipp3d", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     mission_cmd.add_parser(sub)
+    benchmark_cmd.add_parser(sub)
     world_cmd.add_parser(sub)
     return parser
 
@@ -41,7 +42,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except Ipp3dError as exc:
-        sys.stderr.write(f"ipp3d {args.command}: error: {exc}\n")
+        message = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        sys.stderr.write(f"ipp3d {args.command}: error: {message}\n")
         return EXIT_USAGE
     except KeyboardInterrupt:
         sys.stderr.write("interrupted\n")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,14 +58,24 @@ class MissionResult:
         }
 
 
-def planner_rng(seed: int) -> np.random.Generator:
+MissionSeed = int | tuple[int, ...]
+"""A mission seed: one integer, or several (e.g. world seed and trial)."""
+_PLANNER_STREAM = 7
+_MISSION_STREAM = 3
+
+
+def _entropy(seed: MissionSeed) -> list[int]:
+    return [int(s) for s in seed] if isinstance(seed, tuple) else [int(seed)]
+
+
+def planner_rng(seed: MissionSeed) -> np.random.Generator:
     """The planner's own stream for a mission seed (independent of graph sampling)."""
-    return np.random.default_rng(np.random.SeedSequence([seed, 7]))
+    return np.random.default_rng(np.random.SeedSequence([*_entropy(seed), _PLANNER_STREAM]))
 
 
-def mission_seed(seed: int) -> np.random.SeedSequence:
+def mission_seed(seed: MissionSeed) -> np.random.SeedSequence:
     """The mission's (graph sampling) stream for a mission seed."""
-    return np.random.SeedSequence([seed, 3])
+    return np.random.SeedSequence([*_entropy(seed), _MISSION_STREAM])
 
 
 def _row(m: Mission, replan_ms: float) -> dict[str, float]:
@@ -86,10 +97,10 @@ def run_mission(
     world: World,
     planner: Planner,
     config: MissionConfig | None = None,
-    seed: int = 0,
+    seed: MissionSeed = 0,
     budget: float | None = None,
     record_graphs: bool = False,
-    on_step: Any = None,
+    on_step: Callable[[Mission], None] | None = None,
 ) -> MissionResult:
     """Fly one mission to its end; ``seed`` fixes every random choice of the mission.
 

@@ -9,18 +9,20 @@ atomically: a reader never sees a half-written image.
 from __future__ import annotations
 
 import io
-import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
+from matplotlib.transforms import offset_copy
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from PIL import Image
 
@@ -33,63 +35,86 @@ if TYPE_CHECKING:
     from ipp3d.mission.mission import Mission
     from ipp3d.world.world import World
 
+
 # -- appearance ----------------------------------------------------------------------------
-TREE_FACE = "#4f8f3a"
-TREE_EDGE = "#2f5a22"
-TREE_ALPHA = 0.16
-OBSTACLE_FACE = "#8a6d5a"
-OBSTACLE_EDGE = "#4d3b30"
-OBSTACLE_ALPHA = 0.35
+@dataclass(frozen=True)
+class _BoxStyle:
+    face: str
+    edge: str
+    alpha: float
+    legend_alpha: float
+    """A legend swatch as faint as the boxes would be hard to see."""
+
+
+TREE_STYLE = _BoxStyle(face="#7fb069", edge="#3d6b2a", alpha=0.18, legend_alpha=0.5)
+OBSTACLE_STYLE = _BoxStyle(face="#a0522d", edge="#5a2d18", alpha=0.4, legend_alpha=0.7)
 BOX_EDGE_WIDTH = 0.4
 
-FOUND_COLOUR = "#1fa83a"
-FOUND_EDGE = "#0b5a1a"
-MISSED_COLOUR = "#b0b0b0"
-FOUND_SIZE = 16.0
-MISSED_SIZE = 5.0
+FOUND_COLOUR = "#00b140"
+FOUND_EDGE = "#004d1a"
+MISSED_COLOUR = "#8c8c8c"
+FOUND_SIZE = 18.0
+MISSED_SIZE = 6.0
+MARKER_EDGE_WIDTH = 0.5
 
 PATH_COLOUR = "#1f5fbf"
 PATH_WIDTH = 1.6
 WAYPOINT_SIZE = 2.5
 START_COLOUR = "#111111"
-END_COLOUR = "#d62728"
+END_COLOUR = "#e8202a"
+END_EDGE = "#000000"
 START_SIZE = 70.0
-END_SIZE = 110.0
+END_SIZE = 160.0
 
 YAW_COLOUR = "#e07b00"
-YAW_ARROW_LENGTH = 0.035
+YAW_ARROW_LENGTH = 0.04
 """Length of the yaw arrows in unit-cube coordinates."""
-YAW_ARROW_HEAD = 0.35
+YAW_ARROW_HEAD = 0.4
 """Arrow head length as a fraction of the arrow."""
-YAW_ARROW_WIDTH = 0.7
-MAX_YAW_ARROWS = 80
-"""At most this many yaw arrows along the path (evenly spaced, the last pose always)."""
+YAW_ARROW_WIDTH = 1.0
+MAX_YAW_ARROWS = 60
+"""At most this many yaw arrows along the path (evenly spaced, the last pose included)."""
 
-GRAPH_COLOUR = "#7b3fa0"
-GRAPH_SIZE = 18.0
-GRAPH_EDGE_WIDTH = 0.8
+GRAPH_COLOUR = "#8e44ad"
+GRAPH_SIZE = 22.0
+GRAPH_EDGE_WIDTH = 0.9
+
+# drawing order, back to front
+Z_BOXES = 1
+Z_MISSED = 2
+Z_FOUND = 3
+Z_GRAPH = 4
+Z_PATH = 5
+Z_YAW = 6
+Z_ENDPOINTS = 7
 
 VIEW_ELEVATION = 24.0
 VIEW_AZIMUTH = -58.0
-BOX_ZOOM = 0.92
-"""Zoom of the 3D box inside its axes (mplot3d leaves generous margins by default)."""
+BOX_ZOOM = 1.0
+"""Zoom of the 3D box inside its axes."""
 MIN_BOX_ASPECT = 0.3
 """With a metric scale the box follows the real extents, but no side shorter than this."""
 AXIS_LABEL_PAD = 2.0
 TICK_LABEL_SIZE = 7.0
 LEGEND_FONT_SIZE = 8.0
+LEGEND_MARKER = 7.0
+LEGEND_MARKER_SMALL = 4.0
 LEGEND_COLUMNS = 4
 TITLE_SIZE = 12.0
 SUBTITLE_SIZE = 9.0
-SUPTITLE_Y = 0.975
+TITLE_TOP_PT = 6.0
+"""Gap from the figure's top edge to the title, in points."""
+SUBTITLE_GAP_PT = 4.0
+"""Gap between the title and the subtitle, in points."""
+HEADER_IN = 0.55
+"""Height reserved above the axes for the title and subtitle, in inches."""
+LEGEND_IN = 0.45
+"""Height reserved below the axes for the legend, in inches."""
 
 STILL_SIZE_IN = (8.0, 7.0)
 STILL_DPI = 120
 FRAME_SIZE_IN = (6.0, 5.0)
 FRAME_DPI = 80
-AXES_RECT = (0.0, 0.09, 1.0, 0.83)
-"""Axes position ``(left, bottom, width, height)`` in figure coordinates (legend below)."""
-LEGEND_ANCHOR = (0.5, 0.005)
 
 DEFAULT_MAX_FRAMES = 120
 DEFAULT_FPS = 4.0
@@ -97,7 +122,6 @@ FINAL_FRAME_HOLD_S = 2.0
 """The last GIF frame stays this long before the loop restarts."""
 GIF_COLOURS = 256
 
-# Faces of a box as corner indices; corner k has bits (x, y, z) = (k & 1, k & 2, k & 4).
 _BOX_FACES = (
     (0, 1, 3, 2),  # z min
     (4, 5, 7, 6),  # z max
@@ -106,7 +130,25 @@ _BOX_FACES = (
     (0, 2, 6, 4),  # x min
     (1, 3, 7, 5),  # x max
 )
+"""Faces of a box as indices into :func:`_box_corners`."""
 _MS_PER_S = 1000.0
+_RGB_MAX = 255
+_KEY_COLOURS = (
+    "#ffffff",
+    "#000000",
+    FOUND_COLOUR,
+    FOUND_EDGE,
+    MISSED_COLOUR,
+    PATH_COLOUR,
+    START_COLOUR,
+    END_COLOUR,
+    YAW_COLOUR,
+    GRAPH_COLOUR,
+    TREE_STYLE.edge,
+    OBSTACLE_STYLE.face,
+    OBSTACLE_STYLE.edge,
+)
+"""Colours every GIF palette holds exactly."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +169,8 @@ class FrameState:
     budget_used: float
     budget: float
     steps: int
+    done: bool
+    """The mission was over when this was taken (the marker then reads "end")."""
 
     @classmethod
     def of(cls, mission: Mission) -> FrameState:
@@ -142,6 +186,7 @@ class FrameState:
             budget_used=float(mission.budget_used),
             budget=float(mission.budget),
             steps=int(mission.steps),
+            done=bool(mission.done),
         )
 
     @property
@@ -156,7 +201,7 @@ class FrameState:
         return 100.0 * self.targets_found / n if n else 0.0
 
 
-def plot_mission(result: MissionResult, path: Path, title: str | None = None) -> None:
+def plot_mission(result: MissionResult, path: Path | str, title: str | None = None) -> None:
     """Save a 3D PNG of a finished mission: world, found targets, flown path, last graph.
 
     ``title`` (typically the planner's name) heads the picture; the subtitle gives the
@@ -205,7 +250,7 @@ class MissionAnimator:
         picks = np.linspace(0, n - 1, self.max_frames).round().astype(np.int64)
         return sorted({int(i) for i in picks} | {n - 1})
 
-    def save_gif(self, path: Path, fps: float = DEFAULT_FPS) -> None:
+    def save_gif(self, path: Path | str, fps: float = DEFAULT_FPS) -> None:
         """Render the captured frames and write them as a looping GIF at ``path``."""
         if not self.states:
             raise ValueError("save_gif: nothing captured yet")
@@ -219,8 +264,7 @@ class MissionAnimator:
             draw_frame(fig, self.world, self.states[i], self.title)
             canvas.draw()
             images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB"))
-        # one palette for all frames (from the fullest, the last) avoids colour flicker
-        palette = images[-1].quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT)
+        palette = _gif_palette(images[-1])
         frames = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
         step_ms = _MS_PER_S / fps
         durations = [round(step_ms)] * (len(frames) - 1)
@@ -233,78 +277,82 @@ class MissionAnimator:
             append_images=frames[1:],
             duration=durations,
             loop=0,
-            optimize=False,
+            optimize=True,
         )
         atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def _gif_palette(image: Image.Image) -> Image.Image:
+    """One palette for all frames, so colours don't flicker between frames.
+
+    It holds the key colours exactly, then a median cut of ``image`` (the fullest frame,
+    the last): small markers such as the end star would otherwise lose their colour to
+    the large areas.
+    """
+    keys = [to_rgb(c) for c in _KEY_COLOURS]
+    rest = image.quantize(colors=GIF_COLOURS - len(keys), method=Image.Quantize.MEDIANCUT)
+    entries = [round(v * _RGB_MAX) for rgb in keys for v in rgb]
+    entries += (rest.getpalette() or [])[: 3 * (GIF_COLOURS - len(keys))]
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(entries)
+    return palette
 
 
 # -- drawing ---------------------------------------------------------------------------------
 def draw_frame(fig: Figure, world: World, state: FrameState, title: str | None = None) -> None:
     """Draw one mission picture into an empty figure (shared by the still and the GIF)."""
     scenario = world.scenario
-    ax: Axes3D = fig.add_axes(AXES_RECT, projection="3d", computed_zorder=False)
+    height_in = fig.get_size_inches()[1]
+    bottom, top = LEGEND_IN / height_in, 1.0 - HEADER_IN / height_in
+    # explicit layering (Z_*): mplot3d's per-artist depth sort hides markers behind boxes
+    ax: Axes3D = fig.add_axes(
+        (0.0, bottom, 1.0, top - bottom), projection="3d", computed_zorder=False
+    )
     _setup_axes(ax, scenario.metric_scale)
-    handles: list[Patch | Line2D] = []
-
+    handles: list[Artist] = []
     if scenario.trees:
-        _draw_boxes(ax, [t.box for t in scenario.trees], TREE_FACE, TREE_EDGE, TREE_ALPHA)
-        handles.append(_box_handle(TREE_FACE, TREE_EDGE, TREE_ALPHA, "trees"))
+        handles.append(_draw_boxes(ax, [t.box for t in scenario.trees], TREE_STYLE, "trees"))
     if scenario.obstacles:
         boxes = [o.box for o in scenario.obstacles]
-        _draw_boxes(ax, boxes, OBSTACLE_FACE, OBSTACLE_EDGE, OBSTACLE_ALPHA)
-        handles.append(_box_handle(OBSTACLE_FACE, OBSTACLE_EDGE, OBSTACLE_ALPHA, "obstacles"))
-
-    targets = world.targets
-    if targets.shape[0]:
-        found = state.discovered
-        missed = targets[~found]
-        hit = targets[found]
-        ax.scatter(*missed.T, s=MISSED_SIZE, c=MISSED_COLOUR, depthshade=False, linewidths=0)
-        ax.scatter(
-            *hit.T, s=FOUND_SIZE, c=FOUND_COLOUR, edgecolors=FOUND_EDGE, linewidths=0.4,
-            depthshade=False,
-        )  # fmt: skip
-        handles.append(_marker_handle("o", FOUND_COLOUR, f"targets found ({hit.shape[0]})"))
-        handles.append(
-            _marker_handle("o", MISSED_COLOUR, f"not found ({missed.shape[0]})", small=True)
-        )
-
-    if state.graph_nodes.shape[0]:
-        ax.scatter(
-            *state.graph_nodes.T, s=GRAPH_SIZE, facecolors="none", edgecolors=GRAPH_COLOUR,
-            linewidths=GRAPH_EDGE_WIDTH, depthshade=False,
-        )  # fmt: skip
-        handles.append(
-            Line2D(
-                [],
-                [],
-                ls="none",
-                marker="o",
-                mfc="none",
-                mec=GRAPH_COLOUR,
-                label=f"graph nodes ({state.graph_nodes.shape[0]})",
-            )  # fmt: skip
-        )
-
-    handles += _draw_path(ax, state.path)
+        handles.append(_draw_boxes(ax, boxes, OBSTACLE_STYLE, "obstacles"))
+    handles += _draw_targets(ax, world.targets, state.discovered)
+    handles += _draw_graph(ax, state.graph_nodes)
+    handles += _draw_path(ax, state.path, state.done)
     fig.legend(
-        handles=handles, loc="lower center", bbox_to_anchor=LEGEND_ANCHOR, ncol=LEGEND_COLUMNS,
-        fontsize=LEGEND_FONT_SIZE, frameon=False, handletextpad=0.4, columnspacing=1.2,
-    )  # fmt: skip
+        handles=handles,
+        loc="lower center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncol=LEGEND_COLUMNS,
+        fontsize=LEGEND_FONT_SIZE,
+        frameon=False,
+    )
     heading = title or scenario.name or "mission"
-    fig.suptitle(heading, fontsize=TITLE_SIZE, fontweight="bold", y=SUPTITLE_Y)
-    ax.set_title(_subtitle(world, state), fontsize=SUBTITLE_SIZE)
+    _draw_header(fig, heading, _subtitle(world, state, heading))
 
 
-def _subtitle(world: World, state: FrameState) -> str:
+def _draw_header(fig: Figure, title: str, subtitle: str) -> None:
+    """Title and subtitle at fixed point offsets from the top, shrunk for small figures."""
+    shrink = min(1.0, fig.get_size_inches()[0] / STILL_SIZE_IN[0])
+    title_pt, subtitle_pt = TITLE_SIZE * shrink, SUBTITLE_SIZE * shrink
+    top = offset_copy(fig.transFigure, fig=fig, y=-TITLE_TOP_PT, units="points")
+    fig.text(
+        0.5, 1.0, title, transform=top, ha="center", va="top", fontsize=title_pt, fontweight="bold"
+    )
+    below = offset_copy(
+        fig.transFigure, fig=fig, y=-(TITLE_TOP_PT + title_pt + SUBTITLE_GAP_PT), units="points"
+    )
+    fig.text(0.5, 1.0, subtitle, transform=below, ha="center", va="top", fontsize=subtitle_pt)
+
+
+def _subtitle(world: World, state: FrameState, heading: str) -> str:
     parts = []
-    if world.scenario.name:
+    if world.scenario.name and world.scenario.name not in heading:
         parts.append(world.scenario.name)
     parts.append(
         f"{state.discovered_pct:.1f}% discovered ({state.targets_found}/{world.n_targets})"
     )
-    pct_budget = 100.0 * state.budget_used / state.budget if state.budget > 0 else 0.0
-    parts.append(f"budget {state.budget_used:.2f}/{state.budget:g} used ({pct_budget:.0f}%)")
+    share = 100.0 * state.budget_used / state.budget if state.budget > 0 else 0.0
+    parts.append(f"budget {state.budget_used:.2f}/{state.budget:g} used ({share:.0f}%)")
     parts.append(f"{state.steps} steps")
     return "  ·  ".join(parts)
 
@@ -314,16 +362,15 @@ def _setup_axes(ax: Axes3D, metric_scale: Sequence[float] | None) -> None:
     ax.set_ylim(0.0, 1.0)
     ax.set_zlim(0.0, 1.0)
     ax.view_init(elev=VIEW_ELEVATION, azim=VIEW_AZIMUTH)
-    axes = (ax.xaxis, ax.yaxis, ax.zaxis)
     setters = (ax.set_xlabel, ax.set_ylabel, ax.set_zlabel)
     if metric_scale is None:
-        aspect: tuple[float, float, float] = (1.0, 1.0, 1.0)
+        aspect = (1.0, 1.0, 1.0)
         for name, set_label in zip("xyz", setters, strict=True):
             set_label(name, labelpad=AXIS_LABEL_PAD)
     else:
         top = max(metric_scale)
-        a = [max(s / top, MIN_BOX_ASPECT) for s in metric_scale]
-        aspect = (a[0], a[1], a[2])
+        aspect = tuple(max(s / top, MIN_BOX_ASPECT) for s in metric_scale)
+        axes = (ax.xaxis, ax.yaxis, ax.zaxis)
         for name, set_label, axis, scale in zip("xyz", setters, axes, metric_scale, strict=True):
             set_label(f"{name} [m]", labelpad=AXIS_LABEL_PAD)
             axis.set_major_formatter(FuncFormatter(_metre_formatter(scale)))
@@ -331,7 +378,7 @@ def _setup_axes(ax: Axes3D, metric_scale: Sequence[float] | None) -> None:
     ax.tick_params(labelsize=TICK_LABEL_SIZE, pad=0)
 
 
-def _metre_formatter(scale: float):
+def _metre_formatter(scale: float) -> Callable[[float, int | None], str]:
     """Tick formatter showing unit-cube coordinate ``v`` as ``v * scale`` metres."""
 
     def fmt(value: float, _pos: int | None) -> str:
@@ -340,59 +387,133 @@ def _metre_formatter(scale: float):
     return fmt
 
 
+def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The 8 corners of a box; corner ``k`` takes ``hi`` on axis ``d`` when bit ``d`` is set."""
+    bits = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1
+    return np.where(bits == 1, hi, lo)
+
+
 def _draw_boxes(
-    ax: Axes3D,
-    boxes: Sequence[tuple[np.ndarray, np.ndarray]],
-    face: str,
-    edge: str,
-    alpha: float,
-) -> None:
+    ax: Axes3D, boxes: Sequence[tuple[np.ndarray, np.ndarray]], style: _BoxStyle, label: str
+) -> Patch:
+    """Draw the boxes (clipped to the workspace) as one translucent collection.
+
+    Returns the legend swatch.
+    """
     polys = []
     for lo, hi in boxes:
-        lo = np.clip(lo, 0.0, 1.0)
-        hi = np.clip(hi, 0.0, 1.0)
-        corners = np.array(
-            [[(hi if k & b else lo)[d] for d, b in enumerate((1, 2, 4))] for k in range(8)]
-        )
-        polys += [corners[list(f)] for f in _BOX_FACES]
+        corners = _box_corners(np.clip(lo, 0.0, 1.0), np.clip(hi, 0.0, 1.0))
+        polys += [corners[list(face)] for face in _BOX_FACES]
     ax.add_collection3d(
         Poly3DCollection(
-            polys, facecolors=face, edgecolors=edge, linewidths=BOX_EDGE_WIDTH, alpha=alpha
+            polys,
+            facecolors=style.face,
+            edgecolors=style.edge,
+            linewidths=BOX_EDGE_WIDTH,
+            alpha=style.alpha,
+            zorder=Z_BOXES,
         )
     )
+    return Patch(facecolor=style.face, edgecolor=style.edge, alpha=style.legend_alpha, label=label)
 
 
-def _draw_path(ax: Axes3D, path: np.ndarray) -> list[Patch | Line2D]:
-    """The flown path with start/end markers and yaw arrows; returns legend handles."""
-    if path.shape[0] == 0:
+def _draw_targets(ax: Axes3D, targets: np.ndarray, discovered: np.ndarray) -> list[Artist]:
+    if targets.shape[0] == 0:
+        return []
+    missed, found = targets[~discovered], targets[discovered]
+    ax.scatter(
+        *missed.T,
+        s=MISSED_SIZE,
+        c=MISSED_COLOUR,
+        linewidths=0,
+        depthshade=False,
+        zorder=Z_MISSED,
+    )
+    ax.scatter(
+        *found.T,
+        s=FOUND_SIZE,
+        c=FOUND_COLOUR,
+        edgecolors=FOUND_EDGE,
+        linewidths=MARKER_EDGE_WIDTH,
+        depthshade=False,
+        zorder=Z_FOUND,
+    )
+    return [
+        _marker_handle("o", FOUND_COLOUR, f"targets found ({found.shape[0]})", FOUND_EDGE),
+        _marker_handle("o", MISSED_COLOUR, f"not found ({missed.shape[0]})", small=True),
+    ]
+
+
+def _draw_graph(ax: Axes3D, nodes: np.ndarray) -> list[Artist]:
+    if nodes.shape[0] == 0:
+        return []
+    ax.scatter(
+        *nodes.T,
+        s=GRAPH_SIZE,
+        facecolors="none",
+        edgecolors=GRAPH_COLOUR,
+        linewidths=GRAPH_EDGE_WIDTH,
+        depthshade=False,
+        zorder=Z_GRAPH,
+    )
+    label = f"graph nodes ({nodes.shape[0]})"
+    return [_marker_handle("o", "none", label, edge=GRAPH_COLOUR)]
+
+
+def _draw_path(ax: Axes3D, path: np.ndarray, done: bool) -> list[Artist]:
+    """The flown path with start/current markers and yaw arrows; returns legend handles."""
+    n = path.shape[0]
+    if n == 0:
         return []
     xyz = path[:, :3]
-    handles: list[Patch | Line2D] = []
-    if path.shape[0] > 1:
-        ax.plot(*xyz.T, color=PATH_COLOUR, lw=PATH_WIDTH, marker="o", ms=WAYPOINT_SIZE)
+    handles: list[Artist] = []
+    if n > 1:
+        ax.plot(
+            *xyz.T, color=PATH_COLOUR, lw=PATH_WIDTH, marker="o", ms=WAYPOINT_SIZE, zorder=Z_PATH
+        )
         handles.append(Line2D([], [], color=PATH_COLOUR, lw=PATH_WIDTH, label="path"))
-    n = path.shape[0]
     picks = np.unique(np.linspace(0, n - 1, min(n, MAX_YAW_ARROWS)).round().astype(np.int64))
     yaw = path[picks, 3]
     ax.quiver(
-        *xyz[picks].T, np.cos(yaw), np.sin(yaw), np.zeros_like(yaw), length=YAW_ARROW_LENGTH,
-        arrow_length_ratio=YAW_ARROW_HEAD, color=YAW_COLOUR, linewidths=YAW_ARROW_WIDTH,
-    )  # fmt: skip
-    handles.append(Line2D([], [], color=YAW_COLOUR, lw=YAW_ARROW_WIDTH * 2, label="camera yaw"))
-    ax.scatter(*xyz[0], s=START_SIZE, marker="^", c=START_COLOUR, depthshade=False)
+        *xyz[picks].T,
+        np.cos(yaw),
+        np.sin(yaw),
+        np.zeros_like(yaw),
+        length=YAW_ARROW_LENGTH,
+        arrow_length_ratio=YAW_ARROW_HEAD,
+        color=YAW_COLOUR,
+        linewidths=YAW_ARROW_WIDTH,
+        zorder=Z_YAW,
+    )
+    handles.append(Line2D([], [], color=YAW_COLOUR, lw=YAW_ARROW_WIDTH, label="camera yaw"))
     ax.scatter(
-        *xyz[-1], s=END_SIZE, marker="*", c=END_COLOUR, edgecolors="k", linewidths=0.5,
+        *xyz[0], s=START_SIZE, marker="^", c=START_COLOUR, depthshade=False, zorder=Z_ENDPOINTS
+    )
+    ax.scatter(
+        *xyz[-1],
+        s=END_SIZE,
+        marker="*",
+        c=END_COLOUR,
+        edgecolors=END_EDGE,
+        linewidths=MARKER_EDGE_WIDTH,
         depthshade=False,
-    )  # fmt: skip
+        zorder=Z_ENDPOINTS,
+    )
     handles.append(_marker_handle("^", START_COLOUR, "start"))
-    handles.append(_marker_handle("*", END_COLOUR, "current" if n > 1 else "start/current"))
+    handles.append(_marker_handle("*", END_COLOUR, "end" if done else "current pose", END_EDGE))
     return handles
 
 
-def _box_handle(face: str, edge: str, alpha: float, label: str) -> Patch:
-    # opaque-ish swatch: a 0.16-alpha patch is barely visible in a legend
-    return Patch(facecolor=face, edgecolor=edge, alpha=math.sqrt(alpha), label=label)
-
-
-def _marker_handle(marker: str, colour: str, label: str, small: bool = False) -> Line2D:
-    return Line2D([], [], ls="none", marker=marker, color=colour, ms=4 if small else 7, label=label)
+def _marker_handle(
+    marker: str, colour: str, label: str, edge: str | None = None, small: bool = False
+) -> Line2D:
+    return Line2D(
+        [],
+        [],
+        ls="none",
+        marker=marker,
+        mfc=colour,
+        mec=edge or colour,
+        ms=LEGEND_MARKER_SMALL if small else LEGEND_MARKER,
+        label=label,
+    )

@@ -1,0 +1,95 @@
+"""``ipp3d benchmark``: run a protocol of many missions and write tables and curves."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ipp3d.cli.common import (
+    SCENARIOS,
+    add_config_args,
+    load_mission_config,
+    positive_float,
+    seed_int,
+)
+from ipp3d.errors import ConfigError
+from ipp3d.evaluation.benchmark import DEFAULT_SEED0, Protocol, run_benchmark
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def parse_planner_options(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``PLANNER.KEY=VALUE`` items into ``{planner: {key: value}}`` (values parsed as YAML)."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        name, dot, field = key.partition(".")
+        if not sep or not dot or not name or not field:
+            raise ConfigError(f"planner option {item!r}: expected PLANNER.KEY=VALUE")
+        out.setdefault(name, {})[field] = yaml.safe_load(raw)
+    return out
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the command."""
+    p = sub.add_parser("benchmark", help="run many missions and write tables and curves")
+    p.add_argument("--planners", required=True, help="comma-separated planner names")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
+    p.add_argument("--worlds", type=positive_int, required=True)
+    p.add_argument("--trials", type=positive_int, required=True)
+    p.add_argument("--budget", type=positive_float, default=10.0)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--seed0", type=seed_int, default=DEFAULT_SEED0, help="first test-world seed")
+    p.add_argument(
+        "--workers", type=positive_int, default=os.cpu_count() or 1, help="local processes"
+    )
+    p.add_argument("--ray-address", help="run on this Ray cluster ('auto' after `ray start`)")
+    p.add_argument(
+        "--planner-option",
+        action="append",
+        default=[],
+        metavar="PLANNER.KEY=VALUE",
+        help="planner config field, e.g. mcts.step_time=0.2 (repeatable)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_config_args(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate the protocol, run or resume it, print the table."""
+    planners = tuple(name.strip() for name in args.planners.split(",") if name.strip())
+    protocol = Protocol(
+        planners=planners,
+        scenario=args.scenario,
+        worlds=args.worlds,
+        trials=args.trials,
+        budget=args.budget,
+        seed0=args.seed0,
+        config=load_mission_config(args),
+        planner_options=parse_planner_options(args.planner_option),
+    )
+    protocol.validate_planners()
+    run_benchmark(
+        protocol,
+        args.out,
+        workers=args.workers,
+        ray_address=args.ray_address,
+        progress=not args.no_progress,
+    )
+    print((args.out / "table.md").read_text(), end="")
+    print(f"results in {args.out}/ (missions.csv, summary.json, table.md, curves.csv, curves.png)")
+    return 0
