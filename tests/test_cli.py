@@ -30,13 +30,13 @@ def test_mission_writes_outputs(tmp_path: Path) -> None:
                     "--out", str(out), "--gif"])  # fmt: skip
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert SUMMARY_KEYS <= set(summary)
+    assert set(summary) >= SUMMARY_KEYS
     assert summary["planner"] == "greedy"
     assert summary["budget_used"] <= 2.0
     assert summary["collisions"] == 0
     with (out / "trajectory.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert TRAJECTORY_COLUMNS == tuple(rows[0])
+    assert tuple(rows[0]) == TRAJECTORY_COLUMNS
     assert rows[0]["step"] == "0"
     assert len(rows) == summary["steps"] + 1
     assert int(rows[-1]["targets_found"]) == summary["targets_found"]

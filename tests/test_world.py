@@ -195,7 +195,10 @@ _DELETE = object()
         (("start", [0.0, 1.5, 0.0, 0.0]), ["start", "outside"]),
         (("trees.0.center", [1.5, 0.5]), ["trees[0]", "outside"]),
         (("trees.0.height", 1.5), ["trees[0]", "outside"]),
-        (("obstacles.0.min", [1.2, 1.2, 1.2]), ["obstacles[0]"]),
+        (
+            ("obstacles.0", {"min": [1.1, 1.1, 1.1], "max": [1.2, 1.2, 1.2]}),
+            ["obstacles[0]", "outside"],
+        ),
     ],
 )
 def test_malformed_scenario_names_field(tmp_path, change, needles):
@@ -303,10 +306,10 @@ def test_generator_deterministic_per_seed(generate):
 
 
 def test_generator_does_not_touch_global_rng():
-    state = np.random.get_state()
+    state = np.random.get_state()  # noqa: NPY002
     random_orchard(2)
     grid_orchard(2)
-    after = np.random.get_state()
+    after = np.random.get_state()  # noqa: NPY002
     assert state[0] == after[0]
     np.testing.assert_array_equal(state[1], after[1])
 
@@ -372,14 +375,13 @@ def test_orchard_properties(generate, seed):
 def test_targets_spread_over_several_trees():
     scenario = random_orchard(11)
     world = World(scenario)
-    trees = _tree_mask(scenario)
     owners = set()
     for v in world.target_voxels:
         for i, tree in enumerate(scenario.trees):
             sl = box_slices(*tree.box, 50)
             lo = np.array([s.start for s in sl]) - 1
             hi = np.array([s.stop for s in sl])
-            if np.all(v >= lo) and np.all(v <= hi) and trees[tuple(v)] == 0:
+            if np.all(v >= lo) and np.all(v <= hi):
                 owners.add(i)
     assert len(owners) >= 10
 
@@ -399,7 +401,8 @@ def test_tree_width_006_covers_3x3_voxels(cx):
     assert xs.max() - xs.min() == 2
     assert ys.max() - ys.min() == 2
     # the footprint is centred on the tree: the middle voxel contains the centre
-    assert np.floor(cx * 50) == xs.min() + 1 or abs(cx * 50 - round(cx * 50)) < 1e-9
+    assert xs.min() + 1 == int(np.floor(cx * 50))
+    assert ys.min() + 1 == int(np.floor(0.37 * 50))
     assert np.count_nonzero(occupied) == 9 * 25  # height 0.5 -> 25 layers
     assert np.all(occupied[:, :, :25].sum(axis=(0, 1)) == 9)
 
@@ -422,7 +425,11 @@ def test_other_resolution():
     data["start"] = [0.9, 0.9, 0.1, 0.0]
     world = World(Scenario.from_dict(data))
     assert world.labels.shape == (25, 25, 25)
-    footprint = (world.labels == OCCUPIED)[:, :, 0]
-    # width 0.06 = 1.5 voxels at 25: the tree box 0.47..0.53 -> planes 12..13
-    tree_cols = footprint[11:15, 11:15]
-    assert np.count_nonzero(tree_cols) >= 1
+    occupied = world.labels == OCCUPIED
+    # width 0.06 = 1.5 voxels at 25: the tree box 0.47..0.53 snaps to planes 12..13
+    assert occupied[12, 12, :20].all()
+    assert not occupied[12, 12, 20:].any()
+    # obstacle 0.2..0.25 x 0.2..0.6 x 0..0.5 snaps to planes 5..6 x 5..15 x 0..13
+    assert occupied[5, 5:15, :13].all()
+    assert np.count_nonzero(occupied) == 20 + 10 * 13
+    assert tuple(world.target_voxels[0]) == (11, 12, 10)

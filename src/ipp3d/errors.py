@@ -26,3 +26,7 @@ class PathFileError(Ipp3dError, ValueError):
 
 class IllegalActionError(Ipp3dError, ValueError):
     """An action that the current dynamic graph masks out."""
+
+
+class CheckpointError(Ipp3dError, ValueError):
+    """A checkpoint that is missing, corrupted or does not match the configured network."""
