@@ -7,8 +7,13 @@ Errors caused by the user (bad arguments, files or config values) print one line
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
+
+# The matrices of a mission are small (a few hundred rows): multi-threaded BLAS only adds
+# latency, badly so on a loaded machine. Set before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ipp3d.errors import Ipp3dError
 

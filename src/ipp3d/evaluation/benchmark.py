@@ -200,6 +200,7 @@ def run_spec(spec: MissionSpec, grid: tuple[float, ...]) -> dict[str, Any]:
 def _worker_init() -> None:
     """Keep each worker on one core and load the compiled kernels before timing anything."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         import torch
 

@@ -54,11 +54,16 @@ class GraphConfig(Config):
 
     def __post_init__(self) -> None:
         require(self.k >= 1, "k must be >= 1")
-        require(0 <= self.radius_min < self.radius_max, "need 0 <= radius_min < radius_max")
+        require(
+            0 <= self.radius_min < self.radius_max,
+            "radius_min must satisfy 0 <= radius_min < radius_max",
+        )
         require(len(self.yaws) >= 1, "yaws must not be empty")
         require(all(0 <= y < 2 * math.pi for y in self.yaws), "yaws must lie in [0, 2*pi) radians")
-        distinct = {round(y, 9) for y in self.yaws}
-        require(len(distinct) == len(self.yaws), "yaws must be distinct")
+        require(
+            all(not same_yaw(a, b) for i, a in enumerate(self.yaws) for b in self.yaws[i + 1 :]),
+            "yaws must be distinct directions",
+        )
         require(self.yaw_cost >= 0, "yaw_cost must be >= 0")
         require(self.margin_voxels >= 0, "margin_voxels must be >= 0")
         require(self.max_sample_tries >= self.k, "max_sample_tries must be >= k")

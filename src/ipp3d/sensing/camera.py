@@ -66,7 +66,10 @@ class Camera:
         self._shots = 0
 
     def ray_directions(self, yaw: float) -> np.ndarray:
-        """Unit ray directions (``M x 3``) for a camera with the given yaw."""
+        """Unit ray directions (``M x 3``) for a camera with the given yaw.
+
+        Returns the camera's scratch buffer (no allocation per shot): copy it to keep it.
+        """
         c, s = math.cos(yaw), math.sin(yaw)
         loc = self._local
         d = self._dirs

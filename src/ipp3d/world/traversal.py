@@ -19,7 +19,8 @@ def traverse_segment(p0: np.ndarray, p1: np.ndarray, res: int, out: np.ndarray) 
     """Write the voxels crossed by segment ``p0 -> p1`` (unit-cube coords) into ``out``.
 
     ``out`` must have shape ``(>= 3 * res + 3, 3)``; returns the number of voxels written.
-    Voxels outside the grid are skipped (the segment is clipped to the workspace).
+    ``p0`` must lie inside the workspace (poses always do); the walk stops where the
+    segment leaves the grid.
     """
     ox = p0[0] * res
     oy = p0[1] * res
