@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from ipp3d.cli.main import main
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.benchmark import MISSION_COLUMNS, TIMING_COLUMNS, Protocol, run_benchmark
 from ipp3d.mission import MissionConfig, mission
-from ipp3d.planners.base import Planner, register
+from ipp3d.planners.base import Planner, register, unregister
 
 TINY_BUDGET = 0.8
 
@@ -100,7 +101,6 @@ def test_reports_recomputed_from_missions_csv(tmp_path: Path) -> None:
     assert (tmp_path / "curves.png").stat().st_size > 0
 
 
-@register
 class _FailingPlanner(Planner):
     """Raises on its first decision, to exercise error rows."""
 
@@ -110,6 +110,14 @@ class _FailingPlanner(Planner):
         raise RuntimeError("planner exploded")
 
 
+@pytest.fixture
+def failing_planner() -> Iterator[None]:
+    register(_FailingPlanner)
+    yield
+    unregister(_FailingPlanner.name)
+
+
+@pytest.mark.usefixtures("failing_planner")
 def test_failing_mission_is_reported_and_benchmark_goes_on(tmp_path: Path) -> None:
     protocol = Protocol(("test-failing", "random"), "random", worlds=1, trials=2, budget=0.5)
     rows = run_benchmark(protocol, tmp_path, workers=1, progress=False)

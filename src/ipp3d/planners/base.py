@@ -66,6 +66,11 @@ def register(cls: type[Planner]) -> type[Planner]:
     return cls
 
 
+def unregister(name: str) -> None:
+    """Remove a registered planner (for planners defined only for a while, as in tests)."""
+    _REGISTRY.pop(name, None)
+
+
 def available_planners() -> list[str]:
     """Names of all registered planners, sorted."""
     return sorted(_REGISTRY)
