@@ -13,17 +13,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 import warnings
+from pathlib import Path
 
-import numpy as np
-from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import ConstantKernel, Matern
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from ipp3d.belief.gp import embed_actions
-from ipp3d.mission import Mission, MissionConfig
-from ipp3d.planners import make_planner
-from ipp3d.world import World, random_orchard
+import numpy as np  # noqa: E402
+from sklearn.gaussian_process import GaussianProcessRegressor  # noqa: E402
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern  # noqa: E402
+
+from ipp3d.belief.gp import embed_actions  # noqa: E402
+from ipp3d.mission import Mission, MissionConfig  # noqa: E402
+from ipp3d.planners import make_planner  # noqa: E402
+from ipp3d.world import World, random_orchard  # noqa: E402
 
 FIRST_TEST_WORLD = 1000
 
@@ -74,7 +78,11 @@ def main() -> None:
                 sk = sklearn_gp(config.gp).fit(mission.gp.train_x, mission.gp.train_y)
                 mean, std = sk.predict(xs, return_std=True)
             sk_gp.append(time.perf_counter() - s0)
-            max_err = max(max_err, float(np.abs(mean - mission.graph_mean[:n]).max()))
+            max_err = max(
+                max_err,
+                float(np.abs(mean - mission.graph_mean[:n]).max()),
+                float(np.abs(std**2 - mission.graph_var[:n]).max()),
+            )
 
     def med_ms(v):
         return 1000.0 * float(np.median(v))
@@ -89,7 +97,7 @@ def main() -> None:
         print(f"| {k} | {v:.3f} |")
     print(f"\nGP update+predict (ours): {med_ms(ours_gp):.3f} ms")
     print(f"scikit-learn refit+predict: {med_ms(sk_gp):.3f} ms")
-    print(f"speed-up vs scikit-learn: {ratio:.1f}x  (max |mean diff| {max_err:.2e})")
+    print(f"speed-up vs scikit-learn: {ratio:.1f}x  (max |mean|,|var| diff {max_err:.2e})")
     print(f"whole step target <= 5 ms: {'met' if rows['whole step'] <= 5.0 else 'NOT met'}")
     if args.json:
         data = {
@@ -100,8 +108,7 @@ def main() -> None:
             "sklearn_ratio": ratio,
             "max_mean_diff": max_err,
         }
-        with open(args.json, "w") as fh:
-            json.dump(data, fh, indent=2)
+        Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
 
 
 if __name__ == "__main__":
