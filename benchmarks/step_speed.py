@@ -20,14 +20,14 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-from sklearn.gaussian_process import GaussianProcessRegressor  # noqa: E402
-from sklearn.gaussian_process.kernels import ConstantKernel, Matern  # noqa: E402
+import numpy as np
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 
-from ipp3d.belief.gp import embed_actions  # noqa: E402
-from ipp3d.mission import Mission, MissionConfig  # noqa: E402
-from ipp3d.planners import make_planner  # noqa: E402
-from ipp3d.world import World, random_orchard  # noqa: E402
+from ipp3d.belief.gp import embed_actions
+from ipp3d.mission import Mission, MissionConfig
+from ipp3d.planners import make_planner
+from ipp3d.world import World, random_orchard
 
 FIRST_TEST_WORLD = 1000
 
