@@ -30,11 +30,12 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one sub-parser per command."""
-    from ipp3d.cli import benchmark_cmd, mission_cmd, world_cmd
+    from ipp3d.cli import benchmark_cmd, mission_cmd, train_cmd, world_cmd
 
     parser = _Parser(prog="ipp3d", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     mission_cmd.add_parser(sub)
+    train_cmd.add_parser(sub)
     benchmark_cmd.add_parser(sub)
     world_cmd.add_parser(sub)
     return parser

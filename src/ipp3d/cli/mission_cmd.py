@@ -48,6 +48,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("out"))
     p.add_argument("--scenario-file", type=Path, help="JSON/YAML scenario instead of --scenario")
     p.add_argument("--path", type=Path, help="waypoint file (CSV/JSON) for --planner waypoints")
+    p.add_argument("--checkpoint", type=Path, help="policy weights or run folder for --planner rl")
     p.add_argument("--gif", action="store_true", help="also write mission.gif step by step")
     p.add_argument("--no-occlusion", action="store_true", help="see-through sensor mode")
     p.add_argument(
@@ -72,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
         if args.planner != "waypoints":
             raise ConfigError("--path is only used by --planner waypoints")
         options["path"] = str(args.path)
+    if args.checkpoint is not None:
+        if args.planner != "rl":
+            raise ConfigError("--checkpoint is only used by --planner rl")
+        options["checkpoint"] = str(args.checkpoint)
     planner = make_planner(args.planner, options)
     scenario = make_scenario(args.scenario, args.seed, config.orchard, args.scenario_file)
     world = World(scenario)

@@ -1,0 +1,100 @@
+"""The learned dynamic-graph planner: the PPO-trained attention policy, used greedily.
+
+By default it loads the policy shipped with the package
+(``ipp3d/models/dynamic-k20/policy.safetensors``); ``checkpoint`` selects another one
+(a ``policy.safetensors`` file or a training run's ``checkpoint`` folder). torch is
+imported when the planner is built, so importing :mod:`ipp3d.planners` stays fast.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ipp3d.config import require
+from ipp3d.errors import CheckpointError
+from ipp3d.mission.mission import Mission
+from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+
+SHIPPED_POLICY = "dynamic-k20"
+"""Folder name of the default policy under ``ipp3d/models``."""
+POLICY_FILE = "policy.safetensors"
+
+
+def shipped_policy_path(name: str = SHIPPED_POLICY) -> Path:
+    """Path of a policy shipped inside the package (works from any working directory)."""
+    return Path(str(resources.files("ipp3d") / "models" / name / POLICY_FILE))
+
+
+def resolve_checkpoint(checkpoint: str | None) -> Path:
+    """The weights file for a ``checkpoint`` option (None: the shipped policy)."""
+    if checkpoint is None:
+        return shipped_policy_path()
+    path = Path(checkpoint).expanduser()
+    if path.is_dir():
+        for candidate in (path / POLICY_FILE, path / "checkpoint" / POLICY_FILE):
+            if candidate.is_file():
+                return candidate
+        raise CheckpointError(f"{path}: no {POLICY_FILE} in this folder or its checkpoint/")
+    return path
+
+
+@functools.lru_cache(maxsize=8)
+def _load(path: str, mtime_ns: int) -> Any:
+    from ipp3d.policy.checkpoint import load_policy
+
+    return load_policy(Path(path))
+
+
+@dataclasses.dataclass(frozen=True)
+class RLConfig(PlannerConfig):
+    """Which policy to load and how to run it."""
+
+    checkpoint: str | None = None
+    """Policy weights (file or run folder); None loads the shipped K = 20 policy."""
+    threads: int = 1
+    """torch threads for inference (one is fastest for a single small graph)."""
+
+    def __post_init__(self) -> None:
+        require(self.threads >= 1, "threads must be >= 1")
+
+
+@register
+class RLPlanner(Planner):
+    """Greedy (most probable legal node) decisions of the attention policy; deterministic."""
+
+    name = "rl"
+    config_class = RLConfig
+    config: RLConfig
+
+    def __init__(self, config: RLConfig | None = None) -> None:
+        super().__init__(config)
+        import torch
+
+        torch.set_num_threads(self.config.threads)
+        path = resolve_checkpoint(self.config.checkpoint)
+        if not path.is_file():
+            raise CheckpointError(f"{path}: policy checkpoint not found")
+        self.path = path
+        self.policy = _load(str(path.resolve()), path.stat().st_mtime_ns)
+        self._state = self.policy.initial_state()
+
+    def reset(self, mission: Mission, rng: np.random.Generator) -> None:
+        super().reset(mission, rng)
+        self._state = self.policy.initial_state()
+
+    def plan(self, mission: Mission) -> Decision:
+        import torch
+
+        from ipp3d.policy.inputs import observe
+        from ipp3d.policy.rollout import to_input
+
+        with torch.no_grad():
+            out = self.policy(to_input(observe(mission), *self._state))
+        self._state = (out.h, out.c)
+        return int(torch.argmax(out.log_probs[0]))

@@ -1,0 +1,458 @@
+"""PPO for the attention policy (SPEC section 7), CleanRL-style and resumable.
+
+One *update* collects ``episodes_per_update`` whole episodes (the parallel environments)
+with the current policy, computes GAE advantages (``gamma``, ``gae_lambda``), then runs
+``epochs`` passes of clipped-surrogate PPO over shuffled minibatches. The LSTM is
+trained one step at a time from the stored state entering each step. The learning rate
+decays by ``lr_decay`` every ``lr_decay_every`` updates.
+
+:class:`Trainer` owns the network, optimizer, schedule, minibatch generator and step
+counters; :meth:`Trainer.save` / :meth:`Trainer.resume` round-trip all of them so that a
+resumed run produces exactly the updates the uninterrupted one would have.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from ipp3d.config import Config, require
+from ipp3d.errors import CheckpointError
+from ipp3d.mission.config import MissionConfig
+from ipp3d.policy.checkpoint import (
+    POLICY_FILE,
+    TRAINER_FILE,
+    check_weights,
+    config_mismatch,
+    load_trainer_state,
+    read_policy_file,
+    save_policy,
+    save_trainer_state,
+)
+from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
+from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory, Trajectory
+from ipp3d.policy.workers import Backend, EnvFactory, make_backend, to_numpy_weights
+from ipp3d.world.scenario import atomic_write_text
+
+METRIC_COLUMNS = (
+    "update",
+    "env_steps",
+    "episodes",
+    "wall_s",
+    "steps_per_s",
+    "return_mean",
+    "discovered_pct_mean",
+    "episode_length_mean",
+    "reward_exploration_mean",
+    "reward_targets_mean",
+    "collisions",
+    "policy_loss",
+    "value_loss",
+    "entropy",
+    "approx_kl",
+    "clip_frac",
+    "explained_variance",
+    "lr",
+)
+_TORCH_SEED_STREAM = 5
+"""SeedSequence key of the network-initialisation and minibatch-shuffling stream."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig(Config):
+    """PPO hyperparameters (SPEC section 7 defaults)."""
+
+    clip: float = 0.2
+    """Clipping epsilon of the surrogate objective."""
+    epochs: int = 8
+    """Passes over each batch."""
+    minibatch: int = 64
+    """Samples per optimisation step."""
+    lr: float = 1e-4
+    """Initial Adam learning rate."""
+    lr_decay: float = 0.96
+    """Multiplicative LR decay ..."""
+    lr_decay_every: int = 32
+    """... applied every this many updates."""
+    gamma: float = 1.0
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda (1 gives Monte-Carlo returns)."""
+    value_coef: float = 0.5
+    """Weight of the value loss."""
+    entropy_coef: float = 0.01
+    """Weight of the entropy bonus."""
+    max_grad_norm: float = 10.0
+    """Gradient-norm clip."""
+    normalize_advantages: bool = True
+    """Standardise advantages per minibatch."""
+
+    def __post_init__(self) -> None:
+        require(self.clip > 0, "clip must be > 0")
+        require(self.epochs >= 1, "epochs must be >= 1")
+        require(self.minibatch >= 1, "minibatch must be >= 1")
+        require(self.lr > 0, "lr must be > 0")
+        require(0 < self.lr_decay <= 1, "lr_decay must be in (0, 1]")
+        require(self.lr_decay_every >= 1, "lr_decay_every must be >= 1")
+        require(0 <= self.gamma <= 1, "gamma must be in [0, 1]")
+        require(0 <= self.gae_lambda <= 1, "gae_lambda must be in [0, 1]")
+        require(self.value_coef >= 0, "value_coef must be >= 0")
+        require(self.entropy_coef >= 0, "entropy_coef must be >= 0")
+        require(self.max_grad_norm > 0, "max_grad_norm must be > 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig(Config):
+    """A whole training run: episodes, network, PPO, parallelism, logging."""
+
+    seed: int = 0
+    """Seeds network initialisation, minibatch order and every episode."""
+    total_steps: int = 440_000
+    """Environment interactions (executed actions) to train for."""
+    episodes_per_update: int = 12
+    """Episodes collected per update (the parallel environments)."""
+    workers: int = 2
+    """Local rollout processes (0: in the training process)."""
+    torch_threads: int = 1
+    """Torch threads of the training process (the PPO update)."""
+    checkpoint_every_s: float = 300.0
+    """Wall-clock seconds between checkpoints (one is always written at the end)."""
+    tensorboard: bool = True
+    """Write TensorBoard event files under ``<out>/tb``."""
+    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+    policy: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
+    episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
+    mission: MissionConfig = dataclasses.field(default_factory=MissionConfig)
+
+    def __post_init__(self) -> None:
+        require(self.seed >= 0, "seed must be >= 0")
+        require(self.total_steps >= 1, "total_steps must be >= 1")
+        require(self.episodes_per_update >= 1, "episodes_per_update must be >= 1")
+        require(self.workers >= 0, "workers must be >= 0")
+        require(self.torch_threads >= 1, "torch_threads must be >= 1")
+        require(self.checkpoint_every_s > 0, "checkpoint_every_s must be > 0")
+
+
+def gae(
+    rewards: np.ndarray, values: np.ndarray, last_value: float, gamma: float, lam: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised advantage estimates and returns of one episode (``T`` arrays)."""
+    t_len = rewards.shape[0]
+    adv = np.zeros(t_len, dtype=np.float32)
+    next_value, running = last_value, 0.0
+    for t in range(t_len - 1, -1, -1):
+        delta = rewards[t] + gamma * next_value - values[t]
+        running = delta + gamma * lam * running
+        adv[t] = running
+        next_value = values[t]
+    return adv, adv + values
+
+
+def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
+    """``1 - Var[target - pred] / Var[target]`` (nan when the target is constant)."""
+    var = float(np.var(target))
+    return float("nan") if var == 0 else 1.0 - float(np.var(target - pred)) / var
+
+
+@dataclasses.dataclass
+class RolloutBatch:
+    """All samples of one update, as tensors of leading size N."""
+
+    inputs: PolicyInput
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    values: torch.Tensor
+    advantages: torch.Tensor
+    returns: torch.Tensor
+
+    @property
+    def size(self) -> int:
+        """Number of samples N."""
+        return int(self.actions.shape[0])
+
+
+def make_batch(trajs: list[Trajectory], ppo: PPOConfig) -> RolloutBatch:
+    """Concatenate episodes and attach their advantages and returns."""
+    advs, rets = zip(
+        *(gae(t.rewards, t.values, t.last_value, ppo.gamma, ppo.gae_lambda) for t in trajs),
+        strict=True,
+    )
+
+    def cat(name: str) -> torch.Tensor:
+        return torch.from_numpy(np.concatenate([getattr(t, name) for t in trajs]))
+
+    inputs = PolicyInput(
+        cat("nodes"), cat("valid"), cat("legal"), cat("current"), cat("mu_th"), cat("h"), cat("c")
+    )
+    return RolloutBatch(
+        inputs,
+        cat("actions"),
+        cat("log_probs"),
+        cat("values"),
+        torch.from_numpy(np.concatenate(advs)),
+        torch.from_numpy(np.concatenate(rets)),
+    )
+
+
+def _index(x: PolicyInput, idx: torch.Tensor) -> PolicyInput:
+    return PolicyInput(*(t[idx] for t in x))
+
+
+class Trainer:
+    """PPO training state and loop; see the module docstring."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        factory: EnvFactory | None = None,
+        backend: Backend | None = None,
+        workers: int | None = None,
+        ray_address: str | None = None,
+        use_ray: bool = False,
+    ) -> None:
+        self.config = config
+        torch.set_num_threads(config.torch_threads)
+        self.factory = factory or MissionEnvFactory(config.mission, config.episode)
+        ss = np.random.SeedSequence([config.seed, _TORCH_SEED_STREAM])
+        torch_seed = int(ss.generate_state(1, np.uint64)[0] >> 1)
+        init_gen = torch.Generator().manual_seed(torch_seed)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(torch.randint(2**62, (1,), generator=init_gen)))
+            self.policy = AttentionPolicy(config.policy)
+        self.generator = torch.Generator().manual_seed(torch_seed + 1)
+        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.ppo.lr)
+        self.scheduler = torch.optim.lr_scheduler.StepLR(
+            self.optimizer, step_size=config.ppo.lr_decay_every, gamma=config.ppo.lr_decay
+        )
+        self.update_count = 0
+        self.env_steps = 0
+        self.episodes = 0
+        self.wall_s = 0.0
+        n = config.workers if workers is None else workers
+        self.backend = backend or make_backend(
+            self.factory,
+            config.policy,
+            config.seed,
+            config.episode.max_steps,
+            n,
+            ray_address,
+            use_ray,
+        )
+
+    # -- one update ----------------------------------------------------------------------
+    def collect(self) -> list[Trajectory]:
+        """Play the next ``episodes_per_update`` episodes with the current policy."""
+        first = self.episodes
+        ids = list(range(first, first + self.config.episodes_per_update))
+        return self.backend.collect(to_numpy_weights(self.policy), ids)
+
+    def learn(self, batch: RolloutBatch) -> dict[str, float]:
+        """PPO epochs over ``batch``; returns the mean loss statistics."""
+        ppo = self.config.ppo
+        self.policy.train()
+        stats: dict[str, list[float]] = {
+            k: [] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
+        }
+        for _ in range(ppo.epochs):
+            perm = torch.randperm(batch.size, generator=self.generator)
+            for start in range(0, batch.size, ppo.minibatch):
+                idx = perm[start : start + ppo.minibatch]
+                out = self.policy(_index(batch.inputs, idx))
+                log_probs = out.log_probs
+                new_logp = log_probs.gather(1, batch.actions[idx, None]).squeeze(1)
+                ratio = (new_logp - batch.log_probs[idx]).exp()
+                adv = batch.advantages[idx]
+                if ppo.normalize_advantages and idx.shape[0] > 1:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                pg = -torch.min(ratio * adv, ratio.clamp(1 - ppo.clip, 1 + ppo.clip) * adv).mean()
+                v_loss = 0.5 * (out.value - batch.returns[idx]).pow(2).mean()
+                probs = log_probs.exp()
+                ent = -(probs * log_probs.masked_fill(probs == 0, 0.0)).sum(-1).mean()
+                loss = pg + ppo.value_coef * v_loss - ppo.entropy_coef * ent
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), ppo.max_grad_norm)
+                self.optimizer.step()
+                with torch.no_grad():
+                    log_ratio = new_logp - batch.log_probs[idx]
+                    stats["approx_kl"].append(float(((ratio - 1) - log_ratio).mean()))
+                    stats["clip_frac"].append(float(((ratio - 1).abs() > ppo.clip).float().mean()))
+                stats["policy_loss"].append(float(pg.detach()))
+                stats["value_loss"].append(float(v_loss.detach()))
+                stats["entropy"].append(float(ent.detach()))
+        self.policy.eval()
+        return {k: float(np.mean(v)) for k, v in stats.items()}
+
+    def update(self) -> dict[str, float]:
+        """Collect, learn, step the schedule; returns this update's metrics row."""
+        t0 = time.perf_counter()
+        lr = self.optimizer.param_groups[0]["lr"]
+        trajs = self.collect()
+        batch = make_batch(trajs, self.config.ppo)
+        stats = self.learn(batch)
+        self.scheduler.step()
+        self.update_count += 1
+        self.episodes += len(trajs)
+        self.env_steps += batch.size
+        dt = time.perf_counter() - t0
+        self.wall_s += dt
+
+        def mean(key: str) -> float:
+            return float(np.mean([t.info.get(key, 0.0) for t in trajs]))
+
+        return {
+            "update": self.update_count,
+            "env_steps": self.env_steps,
+            "episodes": self.episodes,
+            "wall_s": round(self.wall_s, 3),
+            "steps_per_s": batch.size / dt,
+            "return_mean": mean("return"),
+            "discovered_pct_mean": mean("discovered_pct"),
+            "episode_length_mean": mean("length"),
+            "reward_exploration_mean": mean("reward_exploration"),
+            "reward_targets_mean": mean("reward_targets"),
+            "collisions": float(sum(t.info.get("collisions", 0.0) for t in trajs)),
+            **stats,
+            "explained_variance": explained_variance(batch.values.numpy(), batch.returns.numpy()),
+            "lr": lr,
+        }
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def counters(self) -> dict[str, int]:
+        """Step counters stored with every checkpoint."""
+        return {
+            "update": self.update_count,
+            "env_steps": self.env_steps,
+            "episodes": self.episodes,
+        }
+
+    def save(self, folder: Path) -> None:
+        """Write ``trainer.pt`` then ``policy.safetensors`` (each atomically)."""
+        folder = Path(folder)
+        save_trainer_state(
+            folder / TRAINER_FILE,
+            {
+                "optimizer": self.optimizer.state_dict(),
+                "scheduler": self.scheduler.state_dict(),
+                "generator": self.generator.get_state(),
+                "counters": self.counters(),
+                "wall_s": self.wall_s,
+            },
+        )
+        save_policy(folder / POLICY_FILE, self.policy, self.counters())
+
+    def resume(self, folder: Path) -> None:
+        """Restore everything :meth:`save` wrote; CheckpointError on any mismatch."""
+        folder = Path(folder)
+        tensors, saved_cfg, counters = read_policy_file(folder / POLICY_FILE)
+        where = str(folder / POLICY_FILE)
+        if saved_cfg != self.config.policy:
+            raise CheckpointError(f"{where}: {config_mismatch(saved_cfg, self.config.policy)}")
+        check_weights(self.policy, tensors, where)
+        state = load_trainer_state(folder / TRAINER_FILE)
+        if state["counters"] != counters:
+            raise CheckpointError(
+                f"{folder}: {TRAINER_FILE} (update {state['counters'].get('update')}) and "
+                f"{POLICY_FILE} (update {counters.get('update')}) come from different updates"
+            )
+        self.policy.load_state_dict(tensors)
+        try:
+            self.optimizer.load_state_dict(state["optimizer"])
+            self.scheduler.load_state_dict(state["scheduler"])
+            self.generator.set_state(state["generator"])
+        except (ValueError, KeyError, RuntimeError) as exc:
+            raise CheckpointError(
+                f"{folder / TRAINER_FILE}: does not match this run ({exc})"
+            ) from None
+        self.update_count = int(counters["update"])
+        self.env_steps = int(counters["env_steps"])
+        self.episodes = int(counters["episodes"])
+        self.wall_s = float(state["wall_s"])
+
+    def close(self) -> None:
+        """Stop the rollout workers."""
+        self.backend.close()
+
+
+class RunLogger:
+    """``metrics.csv`` (kept in step with the checkpoint on resume) and TensorBoard."""
+
+    def __init__(self, out: Path, tensorboard: bool, resume_update: int = 0) -> None:
+        self.path = Path(out) / "metrics.csv"
+        rows: list[dict[str, str]] = []
+        if resume_update and self.path.is_file():
+            with self.path.open(newline="") as fh:
+                rows = [r for r in csv.DictReader(fh) if int(r["update"]) <= resume_update]
+        with self.path.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=METRIC_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        self.writer: Any = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(Path(out) / "tb"), purge_step=resume_update + 1)
+
+    def log(self, row: dict[str, float]) -> None:
+        """Append one update's metrics."""
+        with self.path.open("a", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=METRIC_COLUMNS).writerow(
+                {k: row[k] for k in METRIC_COLUMNS}
+            )
+        if self.writer is not None:
+            step = int(row["env_steps"])
+            for k in METRIC_COLUMNS[3:]:
+                group = "reward" if k.startswith(("reward", "return")) else "train"
+                self.writer.add_scalar(f"{group}/{k}", row[k], step)
+            self.writer.flush()
+
+    def close(self) -> None:
+        """Close the TensorBoard writer."""
+        if self.writer is not None:
+            self.writer.close()
+
+
+def train(
+    config: TrainConfig,
+    out: Path,
+    resume: bool = False,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    on_update: Callable[[Trainer, dict[str, float]], None] | None = None,
+    factory: EnvFactory | None = None,
+    use_ray: bool = False,
+) -> Trainer:
+    """Train until ``config.total_steps``, checkpointing under ``out/checkpoint``."""
+    out = Path(out)
+    ckpt = out / "checkpoint"
+    out.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(config, factory, workers=workers, ray_address=ray_address, use_ray=use_ray)
+    try:
+        if resume:
+            trainer.resume(ckpt)
+        atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
+        logger = RunLogger(out, config.tensorboard, trainer.update_count)
+        try:
+            last_save = time.monotonic()
+            while trainer.env_steps < config.total_steps:
+                row = trainer.update()
+                logger.log(row)
+                if on_update is not None:
+                    on_update(trainer, row)
+                if time.monotonic() - last_save >= config.checkpoint_every_s:
+                    trainer.save(ckpt)
+                    last_save = time.monotonic()
+            trainer.save(ckpt)
+        finally:
+            logger.close()
+    finally:
+        trainer.close()
+    return trainer

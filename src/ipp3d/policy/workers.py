@@ -1,0 +1,195 @@
+"""Rollout backends: in-process, local worker processes and Ray actors.
+
+Each backend runs whole episodes with a CPU copy of the current policy and returns their
+:class:`~ipp3d.policy.rollout.Trajectory` (LSTM states included), sorted by episode
+index. Because every episode draws its randomness from its own index, all backends
+return identical batches for the same weights.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from ipp3d.policy.network import AttentionPolicy, PolicyConfig
+from ipp3d.policy.rollout import EpisodeEnv, Trajectory, run_episode
+
+Weights = dict[str, np.ndarray]
+"""A state dict as numpy arrays (cheap to pickle to other processes)."""
+
+
+class EnvFactory(Protocol):
+    """A picklable object that builds training environments."""
+
+    def build(self) -> EpisodeEnv:
+        """A new environment."""
+        ...
+
+
+def to_numpy_weights(policy: torch.nn.Module) -> Weights:
+    """The policy's state dict as numpy arrays."""
+    return {k: v.detach().cpu().numpy().copy() for k, v in policy.state_dict().items()}
+
+
+class RolloutWorker:
+    """Holds one environment and a CPU policy; runs episodes on request."""
+
+    def __init__(
+        self,
+        factory: EnvFactory,
+        policy_config: PolicyConfig,
+        run_seed: int,
+        max_steps: int,
+        threads: int | None = 1,
+    ) -> None:
+        if threads is not None:
+            # one thread per worker: oversubscribed BLAS/OpenMP pools are several times
+            # slower on a busy machine than single-threaded ones
+            from threadpoolctl import threadpool_limits
+
+            torch.set_num_threads(threads)
+            threadpool_limits(threads)
+        self.env = factory.build()
+        self.policy = AttentionPolicy(policy_config).eval()
+        self.run_seed = run_seed
+        self.max_steps = max_steps
+
+    def run(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
+        """Play ``episodes`` (indices) with ``weights``."""
+        self.policy.load_state_dict({k: torch.from_numpy(v) for k, v in weights.items()})
+        return [
+            run_episode(self.policy, self.env, self.run_seed, int(e), self.max_steps)
+            for e in episodes
+        ]
+
+
+class Backend(Protocol):
+    """What the trainer needs from a rollout backend."""
+
+    n_workers: int
+
+    def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
+        """Trajectories of ``episodes``, sorted by episode index."""
+        ...
+
+    def close(self) -> None:
+        """Release processes or actors."""
+        ...
+
+
+class InProcessBackend:
+    """Runs episodes in the calling process (tests, debugging)."""
+
+    def __init__(
+        self, factory: EnvFactory, policy_config: PolicyConfig, run_seed: int, max_steps: int
+    ) -> None:
+        self.n_workers = 1
+        self.worker = RolloutWorker(factory, policy_config, run_seed, max_steps, threads=None)
+
+    def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
+        return self.worker.run(weights, episodes)
+
+    def close(self) -> None:
+        pass
+
+
+_PROCESS_WORKER: RolloutWorker | None = None
+
+
+def _init_process(*args: Any) -> None:
+    global _PROCESS_WORKER
+    _PROCESS_WORKER = RolloutWorker(*args, threads=1)
+
+
+def _run_in_process(weights: Weights, episodes: list[int]) -> list[Trajectory]:
+    assert _PROCESS_WORKER is not None
+    return _PROCESS_WORKER.run(weights, episodes)
+
+
+class LocalBackend:
+    """``n_workers`` local processes (spawned; one torch thread each)."""
+
+    def __init__(
+        self,
+        factory: EnvFactory,
+        policy_config: PolicyConfig,
+        run_seed: int,
+        max_steps: int,
+        n_workers: int,
+    ) -> None:
+        self.n_workers = n_workers
+        self.pool = ProcessPoolExecutor(
+            max_workers=n_workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_process,
+            initargs=(factory, policy_config, run_seed, max_steps),
+        )
+
+    def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
+        futures = [self.pool.submit(_run_in_process, weights, [int(e)]) for e in episodes]
+        out = [t for f in futures for t in f.result()]
+        return sorted(out, key=lambda t: t.episode)
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayBackend:
+    """``n_workers`` Ray actors; connects to ``address`` (``ray.init`` only if needed)."""
+
+    def __init__(
+        self,
+        factory: EnvFactory,
+        policy_config: PolicyConfig,
+        run_seed: int,
+        max_steps: int,
+        n_workers: int,
+        address: str | None = None,
+    ) -> None:
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        self._ray = ray
+        actor = ray.remote(num_cpus=1)(RolloutWorker)
+        self.n_workers = n_workers
+        self.actors = [
+            actor.remote(factory, policy_config, run_seed, max_steps, 1) for _ in range(n_workers)
+        ]
+
+    def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
+        ref = self._ray.put(weights)
+        chunks = [list(episodes[i :: self.n_workers]) for i in range(self.n_workers)]
+        refs = [a.run.remote(ref, c) for a, c in zip(self.actors, chunks, strict=True) if c]
+        out = [t for chunk in self._ray.get(refs) for t in chunk]
+        return sorted(out, key=lambda t: t.episode)
+
+    def close(self) -> None:
+        for a in self.actors:
+            self._ray.kill(a)
+        self.actors = []
+
+
+def make_backend(
+    factory: EnvFactory,
+    policy_config: PolicyConfig,
+    run_seed: int,
+    max_steps: int,
+    n_workers: int,
+    ray_address: str | None = None,
+    use_ray: bool = False,
+) -> Backend:
+    """Ray actors if ``use_ray`` or an address is given, else local processes
+    (``n_workers = 0``: in the calling process)."""
+    if use_ray or ray_address is not None:
+        return RayBackend(
+            factory, policy_config, run_seed, max_steps, max(n_workers, 1), ray_address
+        )
+    if n_workers == 0:
+        return InProcessBackend(factory, policy_config, run_seed, max_steps)
+    return LocalBackend(factory, policy_config, run_seed, max_steps, n_workers)

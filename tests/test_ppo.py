@@ -1,0 +1,158 @@
+"""PPO: learning on a toy task, one iteration per backend, exact resume, checkpoint errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ipp3d.errors import CheckpointError, ConfigError
+from ipp3d.mission.config import MissionConfig
+from ipp3d.policy.checkpoint import POLICY_FILE, TRAINER_FILE, load_policy
+from ipp3d.policy.network import PolicyConfig
+from ipp3d.policy.ppo import PPOConfig, TrainConfig, Trainer, gae, train
+from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory
+from ipp3d.policy.toy import ToyConfig
+from ipp3d.policy.workers import InProcessBackend
+
+SMALL_NET = PolicyConfig(embed_dim=32, n_heads=2, ff_dim=64)
+TOY = ToyConfig()
+
+
+def toy_config(**changes: object) -> TrainConfig:
+    base = TrainConfig(
+        seed=3,
+        total_steps=10_000,
+        episodes_per_update=8,
+        workers=0,
+        tensorboard=False,
+        ppo=PPOConfig(lr=3e-3, epochs=4, minibatch=16, entropy_coef=0.0),
+        policy=SMALL_NET,
+    )
+    return base.replace(**changes)
+
+
+def tiny_mission_config(**changes: object) -> TrainConfig:
+    """Missions with a budget of 0.4 on a K = 4 graph: a handful of steps per episode."""
+    mission = MissionConfig().to_dict()
+    mission["graph"]["k"] = 4
+    base = TrainConfig(
+        seed=1,
+        total_steps=1,
+        episodes_per_update=2,
+        workers=0,
+        tensorboard=False,
+        ppo=PPOConfig(epochs=1, minibatch=8),
+        policy=SMALL_NET,
+        episode=EpisodeConfig(budget_low=0.4, budget_high=0.4, max_steps=8),
+        mission=MissionConfig.from_dict(mission),
+    )
+    return base.replace(**changes)
+
+
+def toy_trainer(config: TrainConfig) -> Trainer:
+    backend = InProcessBackend(TOY, config.policy, config.seed, config.episode.max_steps)
+    return Trainer(config, TOY, backend=backend)
+
+
+def test_gae_with_lambda_one_is_the_return_to_go() -> None:
+    rewards = np.array([1.0, 2.0, 3.0], dtype=np.float32)
+    values = np.array([0.5, 0.5, 0.5], dtype=np.float32)
+    adv, ret = gae(rewards, values, 0.0, gamma=1.0, lam=1.0)
+    np.testing.assert_allclose(ret, [6.0, 5.0, 3.0])
+    np.testing.assert_allclose(adv, ret - values)
+
+
+def test_ppo_improves_the_toy_task() -> None:
+    trainer = toy_trainer(toy_config())
+    rewards = [trainer.update()["return_mean"] for _ in range(25)]
+    steps = TOY.episode_steps
+    first, last = np.mean(rewards[:3]) / steps, np.mean(rewards[-3:]) / steps
+    assert last > first + 0.12, (first, last)
+
+
+def test_one_iteration_on_a_tiny_world_local_processes(tmp_path: Path) -> None:
+    config = tiny_mission_config(workers=1)
+    trainer = train(config, tmp_path / "run")
+    assert trainer.update_count == 1
+    assert trainer.env_steps > 0
+    assert (tmp_path / "run" / "checkpoint" / POLICY_FILE).is_file()
+    assert (tmp_path / "run" / "metrics.csv").read_text().count("\n") == 2
+
+
+@pytest.mark.ray
+def test_one_iteration_with_ray_actors() -> None:
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        config = tiny_mission_config()
+        factory = MissionEnvFactory(config.mission, config.episode)
+        ray_trainer = Trainer(config, factory, workers=1, use_ray=True)
+        local = Trainer(config, factory, workers=0)
+        try:
+            a, b = ray_trainer.collect(), local.collect()
+        finally:
+            ray_trainer.close()
+        assert [t.episode for t in a] == [0, 1]
+        for ta, tb in zip(a, b, strict=True):  # same episodes whatever the backend
+            np.testing.assert_array_equal(ta.actions, tb.actions)
+            np.testing.assert_array_equal(ta.rewards, tb.rewards)
+    finally:
+        ray.shutdown()
+
+
+def _weights(trainer: Trainer) -> dict[str, torch.Tensor]:
+    return {k: v.clone() for k, v in trainer.policy.state_dict().items()}
+
+
+def test_resume_gives_the_same_next_update(tmp_path: Path) -> None:
+    config = toy_config()
+    straight = toy_trainer(config)
+    straight.update()
+    straight.save(tmp_path)
+    row_a = straight.update()
+
+    resumed = toy_trainer(config)
+    resumed.resume(tmp_path)
+    assert resumed.counters() == {"update": 1, "env_steps": 32, "episodes": 8}
+    row_b = resumed.update()
+    for key in ("return_mean", "policy_loss", "value_loss", "approx_kl", "lr"):
+        assert row_a[key] == pytest.approx(row_b[key], rel=1e-5, abs=1e-7), key
+    wa, wb = _weights(straight), _weights(resumed)
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k])
+
+
+def test_corrupted_checkpoint_is_a_clear_error(tmp_path: Path) -> None:
+    trainer = toy_trainer(toy_config())
+    trainer.save(tmp_path)
+    data = (tmp_path / POLICY_FILE).read_bytes()
+    (tmp_path / POLICY_FILE).write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupted"):
+        toy_trainer(toy_config()).resume(tmp_path)
+    trainer.save(tmp_path)
+    (tmp_path / TRAINER_FILE).write_bytes(b"not a torch file")
+    with pytest.raises(CheckpointError, match="corrupted"):
+        toy_trainer(toy_config()).resume(tmp_path)
+
+
+def test_mismatched_checkpoint_names_the_mismatch(tmp_path: Path) -> None:
+    toy_trainer(toy_config()).save(tmp_path)
+    other = toy_config(policy=SMALL_NET.replace(embed_dim=16))
+    with pytest.raises(CheckpointError, match="embed_dim=32 in the checkpoint, 16 configured"):
+        toy_trainer(other).resume(tmp_path)
+    with pytest.raises(CheckpointError, match="embed_dim"):
+        load_policy(tmp_path / POLICY_FILE, SMALL_NET.replace(embed_dim=16))
+    assert load_policy(tmp_path / POLICY_FILE).config == SMALL_NET
+
+
+def test_train_config_is_validated() -> None:
+    with pytest.raises(ConfigError, match=r"ppo\.epochs"):
+        TrainConfig.from_dict({"ppo": {"epochs": 0}})
+    with pytest.raises(ConfigError, match="unknown config key"):
+        TrainConfig.from_dict({"ppo": {"epoch": 3}})
+    config = TrainConfig.from_yaml(Path(__file__).parents[1] / "configs" / "dynamic-k20.yaml")
+    assert config.mission.graph.k == 20
+    assert config.ppo == PPOConfig()
