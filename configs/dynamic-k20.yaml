@@ -32,6 +32,14 @@ policy:                    # network (SPEC section 6)
   tanh_clip: 10.0          # pointer logits = tanh_clip * tanh(q.k / sqrt(d))
   ucb_beta: 1.0            # std weight of the derived UCB node features
 
+imitation:                 # warm start (not in the paper): clone greedy before PPO
+  episodes: 100            # greedy demonstration missions (0 = pure PPO from scratch)
+  epochs: 6                # passes over the demonstrations
+  batch_episodes: 16       # episodes unrolled side by side per optimisation step
+  lr: 1.0e-3               # Adam learning rate of the warm start
+  value_coef: 0.5          # weight of the value regression on demonstration returns
+  teacher_beta: 1.0        # UCB width of the greedy teacher
+
 episode:                   # how training episodes are drawn
   layout: grid             # 5x5 training orchard (test worlds use the random layout)
   budget_low: 7.0          # episode budget ~ uniform [budget_low, budget_high]

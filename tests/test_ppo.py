@@ -11,6 +11,7 @@ import torch
 from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import POLICY_FILE, TRAINER_FILE, load_policy
+from ipp3d.policy.imitation import ImitationConfig
 from ipp3d.policy.network import PolicyConfig
 from ipp3d.policy.ppo import PPOConfig, TrainConfig, Trainer, gae, train
 from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory
@@ -80,6 +81,16 @@ def test_one_iteration_on_a_tiny_world_local_processes(tmp_path: Path) -> None:
     assert trainer.env_steps > 0
     assert (tmp_path / "run" / "checkpoint" / POLICY_FILE).is_file()
     assert (tmp_path / "run" / "metrics.csv").read_text().count("\n") == 2
+
+
+def test_greedy_warm_start_clones_the_teacher(tmp_path: Path) -> None:
+    imitation = ImitationConfig(episodes=2, epochs=2, batch_episodes=2, lr=3e-3)
+    config = tiny_mission_config(imitation=imitation, total_steps=1)
+    trainer = train(config, tmp_path / "run")
+    history = (tmp_path / "run" / "imitation.csv").read_text().splitlines()
+    assert history[0] == "epoch,cross_entropy,value_mse,accuracy"
+    assert len(history) == 1 + imitation.epochs
+    assert trainer.update_count == 1
 
 
 @pytest.mark.ray

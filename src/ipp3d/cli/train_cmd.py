@@ -56,6 +56,11 @@ def run(args: argparse.Namespace) -> int:
     if not args.resume and (ckpt / "policy.safetensors").exists():
         raise ConfigError(f"{args.out} already holds a run; pass --resume or another --out")
 
+    if not args.resume and config.imitation.episodes > 0:
+        print(
+            f"warm start: cloning greedy on {config.imitation.episodes} missions "
+            f"({config.imitation.epochs} epochs) before PPO"
+        )
     bar = tqdm(total=config.total_steps, desc="train", unit="step", dynamic_ncols=True)
     recent: collections.deque[float] = collections.deque(maxlen=RECENT_UPDATES)
 

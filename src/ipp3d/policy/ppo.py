@@ -37,6 +37,7 @@ from ipp3d.policy.checkpoint import (
     save_policy,
     save_trainer_state,
 )
+from ipp3d.policy.imitation import ImitationConfig, warm_start
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
 from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory, Trajectory
 from ipp3d.policy.workers import Backend, EnvFactory, make_backend, to_numpy_weights
@@ -64,6 +65,8 @@ METRIC_COLUMNS = (
 )
 _TORCH_SEED_STREAM = 5
 """SeedSequence key of the network-initialisation and minibatch-shuffling stream."""
+_IMITATION_SEED_OFFSET = 2
+"""Offset of the warm start's shuffling generator from the minibatch generator's seed."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +132,7 @@ class TrainConfig(Config):
     """Write TensorBoard event files under ``<out>/tb``."""
     ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
     policy: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
+    imitation: ImitationConfig = dataclasses.field(default_factory=ImitationConfig)
     episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
     mission: MissionConfig = dataclasses.field(default_factory=MissionConfig)
 
@@ -228,6 +232,7 @@ class Trainer:
             torch.manual_seed(int(torch.randint(2**62, (1,), generator=init_gen)))
             self.policy = AttentionPolicy(config.policy)
         self.generator = torch.Generator().manual_seed(torch_seed + 1)
+        self._imitation_seed = torch_seed + _IMITATION_SEED_OFFSET
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.ppo.lr)
         self.scheduler = torch.optim.lr_scheduler.StepLR(
             self.optimizer, step_size=config.ppo.lr_decay_every, gamma=config.ppo.lr_decay
@@ -246,6 +251,15 @@ class Trainer:
             ray_address,
             use_ray,
         )
+
+    def warm_start(self) -> list[dict[str, float]]:
+        """Behaviour-clone the greedy planner (``config.imitation``) before any update."""
+        cfg = self.config
+        env = MissionEnvFactory(cfg.mission, cfg.episode).build()
+        gen = torch.Generator().manual_seed(self._imitation_seed)
+        history = warm_start(self.policy, env, cfg.imitation, cfg.seed, cfg.ppo.gamma, gen)
+        self.policy.eval()
+        return history
 
     # -- one update ----------------------------------------------------------------------
     def collect(self) -> list[Trajectory]:
@@ -382,6 +396,14 @@ class Trainer:
         self.backend.close()
 
 
+def write_rows(path: Path, columns: list[str], rows: list[dict[str, float]]) -> None:
+    """A small CSV file of ``rows``."""
+    with Path(path).open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 class RunLogger:
     """``metrics.csv`` (kept in step with the checkpoint on resume) and TensorBoard."""
 
@@ -438,6 +460,10 @@ def train(
     try:
         if resume:
             trainer.resume(ckpt)
+        elif config.imitation.episodes > 0:
+            history = trainer.warm_start()
+            write_rows(out / "imitation.csv", list(history[0]), history)
+            trainer.save(ckpt)
         atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
         logger = RunLogger(out, config.tensorboard, trainer.update_count)
         try:

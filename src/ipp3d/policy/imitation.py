@@ -1,0 +1,160 @@
+"""Optional warm start: behaviour cloning of the greedy planner before PPO.
+
+PPO from a random initialisation needs many interactions before the pointer learns even
+the one-step UCB-per-cost preference that :mod:`ipp3d.planners.greedy` hard-codes. With
+``imitation.episodes > 0`` the trainer first flies that many greedy missions on training
+worlds (their own seed stream, disjoint from the PPO episodes) and fits the network to
+them: cross-entropy of the greedy choice under the policy, plus the value head on the
+episodes' returns under the training reward. The LSTM is unrolled over each whole
+episode (truncated nowhere), so the history state it learns matches deployment. PPO then
+starts from a policy that behaves like greedy and a value function that already fits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from ipp3d.config import Config, require
+from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
+from ipp3d.policy.inputs import Observation
+from ipp3d.policy.network import AttentionPolicy, PolicyInput
+from ipp3d.policy.rollout import MissionEnv
+
+_DEMO_STREAM = 13
+"""SeedSequence key of the demonstration episodes (distinct from the PPO episodes)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ImitationConfig(Config):
+    """Behaviour-cloning warm start (0 episodes: pure PPO from a random network)."""
+
+    episodes: int = 0
+    """Greedy demonstration missions to clone (0 disables the warm start)."""
+    epochs: int = 4
+    """Passes over the demonstrations."""
+    batch_episodes: int = 16
+    """Episodes unrolled side by side per optimisation step."""
+    lr: float = 1e-3
+    """Adam learning rate of the warm start."""
+    value_coef: float = 0.5
+    """Weight of the value regression on the demonstration returns."""
+    teacher_beta: float = 1.0
+    """``beta`` of the greedy teacher (UCB width)."""
+
+    def __post_init__(self) -> None:
+        require(self.episodes >= 0, "episodes must be >= 0")
+        require(self.epochs >= 1, "epochs must be >= 1")
+        require(self.batch_episodes >= 1, "batch_episodes must be >= 1")
+        require(self.lr > 0, "lr must be > 0")
+        require(self.value_coef >= 0, "value_coef must be >= 0")
+        require(self.teacher_beta >= 0, "teacher_beta must be >= 0")
+
+
+class Demo(NamedTuple):
+    """One greedy episode: stacked observations, the teacher's actions and returns."""
+
+    obs: list[Observation]
+    actions: np.ndarray
+    returns: np.ndarray
+
+
+def collect_demos(
+    env: MissionEnv, config: ImitationConfig, run_seed: int, gamma: float
+) -> list[Demo]:
+    """Fly ``config.episodes`` greedy missions; returns-to-go use ``gamma``."""
+    teacher = GreedyPlanner(GreedyConfig(beta=config.teacher_beta))
+    demos = []
+    for i in range(config.episodes):
+        obs = env.reset(np.random.SeedSequence([run_seed, _DEMO_STREAM, i]))
+        observations, actions, rewards = [], [], []
+        done = False
+        while not done and len(actions) < env.episode.max_steps:
+            assert env.mission is not None
+            action = int(teacher.plan(env.mission))
+            observations.append(obs)
+            actions.append(action)
+            obs, reward, done, _ = env.step(action)
+            rewards.append(reward)
+        ret = np.zeros(len(rewards), dtype=np.float32)
+        running = 0.0
+        for t in range(len(rewards) - 1, -1, -1):
+            running = rewards[t] + gamma * running
+            ret[t] = running
+        demos.append(Demo(observations, np.asarray(actions, dtype=np.int64), ret))
+    return demos
+
+
+def _step_input(demos: list[Demo], t: int, h: torch.Tensor, c: torch.Tensor) -> PolicyInput:
+    # finished episodes repeat their last observation (masked out of the loss)
+    obs = [d.obs[min(t, len(d.obs) - 1)] for d in demos]
+    return PolicyInput(
+        torch.from_numpy(np.stack([o.nodes for o in obs])),
+        torch.from_numpy(np.stack([o.valid for o in obs])),
+        torch.from_numpy(np.stack([o.legal for o in obs])),
+        torch.tensor([o.current for o in obs]),
+        torch.tensor([o.mu_th for o in obs], dtype=torch.float32),
+        h,
+        c,
+    )
+
+
+def clone(
+    policy: AttentionPolicy, demos: list[Demo], config: ImitationConfig, generator: torch.Generator
+) -> list[dict[str, float]]:
+    """Fit ``policy`` to the demonstrations; returns per-epoch loss and accuracy."""
+    optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
+    history = []
+    for epoch in range(config.epochs):
+        order = torch.randperm(len(demos), generator=generator).tolist()
+        ce_sum = v_sum = correct = count = 0.0
+        for start in range(0, len(order), config.batch_episodes):
+            batch = [demos[i] for i in order[start : start + config.batch_episodes]]
+            lengths = torch.tensor([len(d.actions) for d in batch])
+            h, c = policy.initial_state(len(batch))
+            ce = torch.zeros(())
+            v_loss = torch.zeros(())
+            for t in range(int(lengths.max())):
+                active = (lengths > t).float()
+                out = policy(_step_input(batch, t, h, c))
+                act = torch.tensor([int(d.actions[min(t, len(d.actions) - 1)]) for d in batch])
+                ret = torch.tensor([float(d.returns[min(t, len(d.returns) - 1)]) for d in batch])
+                logp = out.log_probs.gather(1, act[:, None]).squeeze(1)
+                ce = ce - (logp * active).sum()
+                v_loss = v_loss + ((out.value - ret).pow(2) * active).sum()
+                correct += float(((out.log_probs.argmax(-1) == act).float() * active).sum())
+                h, c = out.h, out.c
+            n = float(lengths.sum())
+            loss = (ce + config.value_coef * v_loss) / n
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            ce_sum += float(ce.detach())
+            v_sum += float(v_loss.detach())
+            count += n
+        history.append(
+            {
+                "epoch": epoch + 1,
+                "cross_entropy": ce_sum / count,
+                "value_mse": v_sum / count,
+                "accuracy": correct / count,
+            }
+        )
+    return history
+
+
+def warm_start(
+    policy: AttentionPolicy,
+    env: MissionEnv,
+    config: ImitationConfig,
+    run_seed: int,
+    gamma: float,
+    generator: torch.Generator,
+) -> list[dict[str, float]]:
+    """Collect greedy demonstrations and clone them into ``policy``."""
+    demos = collect_demos(env, config, run_seed, gamma)
+    policy.train()
+    return clone(policy, demos, config, generator)
