@@ -15,7 +15,7 @@ import numpy as np
 
 from ipp3d.belief.gp import IncrementalGP
 from ipp3d.belief.occupancy import BeliefMap
-from ipp3d.errors import IllegalActionError
+from ipp3d.errors import ConfigError, IllegalActionError
 from ipp3d.graph.dynamic_graph import DynamicGraph, GraphBuilder, action_cost
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.reward import Reward, combine, high_interest, workspace_actions
@@ -66,7 +66,7 @@ class Mission:
         self.world = world
         self.budget = float(budget if budget is not None else config.budget)
         if not self.budget > 0:
-            raise IllegalActionError(f"budget must be > 0, got {self.budget}")
+            raise ConfigError(f"budget must be > 0, got {self.budget}")
         ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         self.rng = np.random.default_rng(ss)
         res = world.resolution
