@@ -60,7 +60,7 @@ def main() -> None:
     results["local-2"] = measure(config, 2, False, args.episodes)
     import ray
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         results["ray-2"] = measure(config, 2, True, args.episodes)
     finally:

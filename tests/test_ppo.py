@@ -96,7 +96,7 @@ def test_greedy_warm_start_clones_the_teacher(tmp_path: Path) -> None:
 @pytest.mark.ray
 def test_one_iteration_with_ray_actors() -> None:
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
         config = tiny_mission_config()
         factory = MissionEnvFactory(config.mission, config.episode)

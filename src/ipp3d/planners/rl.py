@@ -44,11 +44,35 @@ def resolve_checkpoint(checkpoint: str | None) -> Path:
     return path
 
 
+_WARMUP_NODES = 8
+"""Node count of the dummy graph run once at load time."""
+
+
 @functools.lru_cache(maxsize=8)
 def _load(path: str, mtime_ns: int) -> Any:
-    from ipp3d.policy.checkpoint import load_policy
+    """Load a policy once per process and run one dummy forward pass, so the one-off cost
+    of torch's first call is not counted as replanning time of the first step."""
+    import torch
 
-    return load_policy(Path(path))
+    from ipp3d.graph.features import N_NODE_FEATURES
+    from ipp3d.policy.checkpoint import load_policy
+    from ipp3d.policy.network import PolicyInput
+
+    policy = load_policy(Path(path))
+    h, c = policy.initial_state()
+    legal = torch.ones(1, _WARMUP_NODES, dtype=torch.bool)
+    dummy = PolicyInput(
+        torch.zeros(1, _WARMUP_NODES, N_NODE_FEATURES),
+        legal,
+        legal,
+        torch.zeros(1, dtype=torch.long),
+        torch.zeros(1),
+        h,
+        c,
+    )
+    with torch.no_grad():
+        policy(dummy)
+    return policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +101,8 @@ class RLPlanner(Planner):
         import torch
 
         torch.set_num_threads(self.config.threads)
+        from ipp3d.policy import inputs, rollout  # noqa: F401  (imported before planning)
+
         path = resolve_checkpoint(self.config.checkpoint)
         if not path.is_file():
             raise CheckpointError(f"{path}: policy checkpoint not found")
