@@ -9,10 +9,17 @@ from pathlib import Path
 from ipp3d.errors import ConfigError, Ipp3dError
 from ipp3d.mission.config import MissionConfig
 from ipp3d.world.generate import OrchardConfig, grid_orchard, random_orchard
+from ipp3d.world.realistic import realistic_orchard
 from ipp3d.world.scenario import Scenario
 
-SCENARIOS = {"random": random_orchard, "grid": grid_orchard}
-"""Generated scenario families selectable with ``--scenario``."""
+SCENARIOS = {
+    "random": random_orchard,
+    "grid": grid_orchard,
+    "realistic-orchard": realistic_orchard,
+}
+"""Generated scenario families selectable with ``--scenario``. ``realistic-orchard`` is the
+paper's Sec. IV-E orchard (its own fixed geometry; the protocol flies it with
+``--budget 7.5``, :data:`~ipp3d.world.realistic.REALISTIC_BUDGET`)."""
 
 
 def positive_float(text: str) -> float:

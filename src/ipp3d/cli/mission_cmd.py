@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ from ipp3d.cli.common import (
     seed_int,
 )
 from ipp3d.errors import ConfigError
+from ipp3d.evaluation.metrics import UAV_SPEED_M_S, flight_time_s, metric_path_length
 from ipp3d.evaluation.outputs import write_csv, write_json
 from ipp3d.evaluation.runner import TRAJECTORY_COLUMNS, run_mission
 from ipp3d.mission.mission import Mission
@@ -115,9 +115,11 @@ def run(args: argparse.Namespace) -> int:
     summary["occlusion"] = config.sensor.occlusion
     summary["world"] = scenario.name
     if scenario.metric_scale is not None:
-        scale = float(math.prod(scenario.metric_scale) ** (1 / 3))
+        length_m = metric_path_length(result.mission.path, scenario.metric_scale)
         summary["metric_scale_m_per_unit"] = list(scenario.metric_scale)
-        summary["path_length_m_approx"] = round(result.mission.budget_used * scale, 3)
+        summary["path_length_m"] = round(length_m, 3)
+        summary["uav_speed_m_s"] = UAV_SPEED_M_S
+        summary["flight_time_s"] = round(flight_time_s(length_m, UAV_SPEED_M_S), 3)
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

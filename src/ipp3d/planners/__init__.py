@@ -1,6 +1,8 @@
 """Planners: the interface, the registry and the built-in planners."""
 
+from ipp3d.planners import cmaes as cmaes
 from ipp3d.planners import greedy, random_planner, waypoints
+from ipp3d.planners import oracle as oracle
 from ipp3d.planners import rl as rl
 from ipp3d.planners.base import (
     Decision,

@@ -9,8 +9,17 @@ from and saves to JSON or YAML; every field is validated with an error naming it
      "obstacles": [{"min": [0.2, 0.2, 0.0], "max": [0.25, 0.6, 0.5]}],
      "targets": [[0.47, 0.5, 0.4]]}
 
-Optional keys: ``name`` (a label) and ``metric_scale`` (metres per unit along x, y, z,
-used only to report metric lengths).
+Optional keys: ``name`` (a label), ``metric_scale`` (metres per unit along x, y, z,
+used only to report metric lengths) and ``crowns``: ellipsoidal tree crowns for shapes
+that are not boxes (a realistic tree is a thin trunk, given as a tree or an obstacle
+box, under a rounded crown)::
+
+    "crowns": [{"center": [0.5, 0.5, 0.4], "radii": [0.05, 0.05, 0.2]}]
+
+A crown covers the voxels whose centres lie inside the axis-aligned ellipsoid
+``sum(((p - center) / radii) ** 2) <= 1`` (at least the voxel holding its centre). Its
+centre must lie in the unit cube and its radii must be > 0. Scenarios without crowns
+save exactly as before (the key is written only when there are crowns).
 """
 
 from __future__ import annotations
@@ -41,6 +50,7 @@ _TOP_KEYS = {
     "targets",
     "name",
     "metric_scale",
+    "crowns",
 }
 
 
@@ -74,6 +84,21 @@ class Obstacle:
 
 
 @dataclass(frozen=True)
+class Crown:
+    """An ellipsoidal tree crown: axis-aligned semi-axes ``radii`` around ``center``."""
+
+    center: tuple[float, float, float]
+    radii: tuple[float, float, float]
+
+    @property
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The crown's bounding box as ``(min corner, max corner)``."""
+        c = np.array(self.center, dtype=float)
+        r = np.array(self.radii, dtype=float)
+        return c - r, c + r
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A world description; see the module docstring for the file format."""
 
@@ -85,6 +110,7 @@ class Scenario:
     targets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     name: str = ""
     metric_scale: tuple[float, float, float] | None = None
+    crowns: tuple[Crown, ...] = ()
 
     def __post_init__(self) -> None:
         targets = np.asarray(self.targets, dtype=np.float64).reshape(-1, 3)
@@ -133,6 +159,15 @@ class Scenario:
             if any(a >= b for a, b in zip(lo, hi, strict=True)):
                 raise ScenarioError(f"{where}: min must be < max on every axis")
             obstacles.append(Obstacle(tuple(lo), tuple(hi)))
+        crowns = []
+        for i, c in enumerate(_list(data.get("crowns", []), f"{source}: crowns")):
+            where = f"{source}: crowns[{i}]"
+            _keys(c, {"center", "radii"}, where)
+            center3 = _vector(c["center"], 3, f"{where}.center")
+            radii = _vector(c["radii"], 3, f"{where}.radii")
+            if min(radii) <= 0:
+                raise ScenarioError(f"{where}: radii must be > 0 on every axis")
+            crowns.append(Crown(tuple(center3), tuple(radii)))
         targets = []
         for i, p in enumerate(_list(data.get("targets", []), f"{source}: targets")):
             targets.append(_vector(p, 3, f"{source}: targets[{i}]"))
@@ -153,6 +188,7 @@ class Scenario:
             targets=np.array(targets, dtype=np.float64).reshape(-1, 3),
             name=name,
             metric_scale=metric,
+            crowns=tuple(crowns),
         )
         scenario.validate(source)
         return scenario
@@ -173,6 +209,11 @@ class Scenario:
             out["name"] = self.name
         if self.metric_scale is not None:
             out["metric_scale"] = list(self.metric_scale)
+        if self.crowns:
+            out["crowns"] = [
+                {"center": [float(v) for v in c.center], "radii": [float(v) for v in c.radii]}
+                for c in self.crowns
+            ]
         return out
 
     @classmethod
@@ -223,6 +264,11 @@ class Scenario:
             lo, hi = o.box
             if np.any(hi < 0) or np.any(lo > 1):
                 raise ScenarioError(f"{source}: obstacles[{i}] lies outside the unit cube")
+        for i, c in enumerate(self.crowns):
+            if not all(0.0 <= v <= 1.0 for v in c.center):
+                raise ScenarioError(
+                    f"{source}: crowns[{i}] centre {list(c.center)} lies outside [0, 1]^3"
+                )
 
     @property
     def voxel_size(self) -> float:

@@ -1,0 +1,451 @@
+"""Ground-truth coverage planner: the upper reference of the comparisons (SPEC §8).
+
+The oracle knows the true scenario geometry (tree boxes, crowns and obstacles; not the
+fruit) and plans the whole mission once, on its first decision:
+
+1. **View poses.** Around every tree (box or crown) it places rings of views: at
+   ``n_azimuths`` directions, ``standoffs`` away from the tree's surface, at heights
+   spaced ``level_spacing`` over the tree's vertical extent plus one ring
+   ``top_clearance`` above its top; the camera yaw points at the tree's axis. Views
+   inside the safety margin of true occupied space are dropped.
+2. **Value of a view.** Every free voxel on the outside of a tree could hold a fruit;
+   the oracle casts the mission's camera rays from each view into a copy of the world
+   with a virtual fruit on every such voxel (tree geometry only) to get the set of
+   surface voxels it sees. With ``weighting = "tree"`` every tree is worth the same
+   (fruit is split between trees, not by size); with ``"surface"`` every voxel is.
+3. **Routing.** Views are joined by straight segments checked against the *true* grid
+   inflated by ``margin_voxels``; pairs that are blocked (a tree in between) are routed
+   through a roadmap of the views (shortest paths over clear segments to each view's
+   ``roadmap_neighbours`` nearest views within ``edge_radius``), then shortened by
+   skipping waypoints whose shortcut is clear.
+4. **Tour.** Greedy insertion picks the view with the best new coverage per extra tour
+   cost until the budget is spent; the tour is then re-ordered by a TSP heuristic (the
+   shorter of 2-opt on the insertion order and nearest neighbour + 2-opt) and the freed
+   budget is filled again, for ``improve_rounds`` rounds.
+
+Decisions are the tour's poses, flown with :meth:`~ipp3d.mission.Mission.fly_to`
+(intermediate routing waypoints carry the next view's yaw, so the turn is paid once per
+leg). Every segment is clear of true occupied space by construction; the observations
+the mission takes along the way are a bonus the plan does not count on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from typing import Literal
+
+import numba
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse.csgraph import shortest_path
+
+from ipp3d.config import require
+from ipp3d.errors import IllegalActionError
+from ipp3d.mission.mission import Mission
+from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.sensing.camera import Camera
+from ipp3d.world.pose import Pose, wrap_yaw
+from ipp3d.world.scenario import Crown, Scenario, Tree
+from ipp3d.world.traversal import segment_blocked
+from ipp3d.world.voxels import FREE, OCCUPIED, voxel_centre, voxel_index
+from ipp3d.world.world import World, solid_region, surface_slots
+
+_BUDGET_EPS = 1e-9
+_YAW_TOL = 1e-6
+_TINY = 1e-12
+_NO_PATH = -9999
+"""scipy's predecessor marker for 'no path'."""
+
+
+@dataclasses.dataclass(frozen=True)
+class OracleConfig(PlannerConfig):
+    """Where the oracle looks from and how it orders its tour."""
+
+    standoffs: tuple[float, ...] = (0.1, 0.16)
+    """Horizontal distances of the view rings from the tree surface (sensor range 0.24)."""
+    n_azimuths: int = 8
+    """Views per ring, evenly spaced around the tree."""
+    level_spacing: float = 0.15
+    """Vertical spacing of the rings over a tree's height (a 90° camera 0.1 from the
+    surface sees a 0.2-tall band of it; the bands overlap)."""
+    top_clearance: float = 0.1
+    """One more ring this far above each tree top, to see the top of the canopy."""
+    margin_voxels: int = 1
+    """Clearance from true occupied voxels along every flown segment."""
+    edge_radius: float = 0.35
+    """Longest roadmap edge used to route around blocked pairs."""
+    roadmap_neighbours: int = 16
+    """Roadmap edges per node (to its nearest clear neighbours)."""
+    weighting: Literal["tree", "surface"] = "tree"
+    """Value of a surface voxel: equal per tree (``tree``) or equal per voxel."""
+    min_cost: float = 1e-3
+    """Insertion costs are floored at this value when dividing gain by cost."""
+    improve_rounds: int = 4
+    """Rounds of (re-order the tour, then fill the freed budget)."""
+
+    def __post_init__(self) -> None:
+        require(len(self.standoffs) >= 1, "standoffs must not be empty")
+        require(all(s > 0 for s in self.standoffs), "standoffs must be > 0")
+        require(self.n_azimuths >= 3, "n_azimuths must be >= 3")
+        require(self.level_spacing > 0, "level_spacing must be > 0")
+        require(self.top_clearance >= 0, "top_clearance must be >= 0")
+        require(self.margin_voxels >= 0, "margin_voxels must be >= 0")
+        require(self.edge_radius > 0, "edge_radius must be > 0")
+        require(self.roadmap_neighbours >= 1, "roadmap_neighbours must be >= 1")
+        require(self.min_cost > 0, "min_cost must be > 0")
+        require(self.improve_rounds >= 0, "improve_rounds must be >= 0")
+
+
+@numba.njit(cache=True, nogil=True)
+def _clear_pairs(labels: np.ndarray, points: np.ndarray, free: int, out: np.ndarray) -> None:
+    """``out[i, j]`` = the segment ``points[i] -> points[j]`` crosses only ``free`` voxels."""
+    n = points.shape[0]
+    buf = np.empty((3 * labels.shape[0] + 3, 3), dtype=np.int64)
+    for i in range(n):
+        out[i, i] = True
+        for j in range(i + 1, n):
+            ok = not segment_blocked(labels, points[i], points[j], free, buf)
+            out[i, j] = ok
+            out[j, i] = ok
+
+
+@register
+class OraclePlanner(Planner):
+    """Coverage tour of the true trees, planned once, flown pose by pose."""
+
+    name = "oracle"
+    config_class = OracleConfig
+    config: OracleConfig
+
+    def __init__(self, config: OracleConfig | None = None) -> None:
+        super().__init__(config)
+        self.waypoints: list[Pose] = []
+        self.views: np.ndarray = np.zeros((0, 4))
+        """All candidate view poses of the last plan (``n x 4``)."""
+        self.tour: list[Pose] = []
+        """The selected view poses in flight order."""
+        self._next = 0
+        self._planned = False
+
+    def reset(self, mission: Mission, rng: np.random.Generator) -> None:
+        super().reset(mission, rng)
+        self.waypoints, self.tour = [], []
+        self._next = 0
+        self._planned = False
+
+    def plan(self, mission: Mission) -> Decision:
+        if not self._planned:
+            self.waypoints = self.build_plan(mission)
+            self._planned = True
+            self._next = 0
+        if self._next >= len(self.waypoints):
+            # no view is reachable within the budget: take a safe graph action instead
+            legal = np.flatnonzero(mission.graph.legal)
+            if legal.shape[0] == 0:
+                raise IllegalActionError("oracle: no view reachable and no legal action")
+            return int(legal[0])
+        pose = self.waypoints[self._next]
+        self._next += 1
+        return pose
+
+    def finished(self, mission: Mission) -> bool:
+        if mission.truncated or mission.remaining_budget <= _BUDGET_EPS:
+            return True
+        return self._planned and self._next >= len(self.waypoints)
+
+    # -- planning ------------------------------------------------------------------------
+    def build_plan(self, mission: Mission) -> list[Pose]:
+        """The full waypoint list from the mission's current pose (see the module doc)."""
+        world = mission.world
+        scenario = world.scenario
+        start = mission.pose
+        flight = self._flight_grid(world, start)
+        views = self._candidate_views(scenario, flight)
+        self.views = views
+        vis, weights = self._visibility(mission, views)
+        nodes = np.vstack([np.asarray(start, dtype=np.float64)[None, :], views])
+        points = np.ascontiguousarray(nodes[:, :3])
+        clear = np.zeros((len(nodes), len(nodes)), dtype=np.bool_)
+        _clear_pairs(flight, points, FREE, clear)
+        dist, pred = self._routes(points, clear)
+        yaw_cost = mission.config.graph.yaw_cost
+        turn = _yaw_differs(nodes[:, 3][:, None], nodes[:, 3][None, :])
+        cost = dist + yaw_cost * turn
+        tour = self._select(cost, vis, weights, mission.remaining_budget)
+        self.tour = [Pose.from_array(nodes[i]) for i in tour[1:]]
+        return self._expand(tour, nodes, clear, pred)
+
+    def _flight_grid(self, world: World, start: Pose) -> np.ndarray:
+        """True occupancy inflated by the safety margin (FREE / OCCUPIED labels).
+
+        Truly free voxels around the start are kept free so a start close to a tree can
+        still leave; segments from there are then checked without the margin.
+        """
+        occupied = world.labels != FREE
+        margin = self.config.margin_voxels
+        if margin > 0:
+            cube = np.ones((3, 3, 3), dtype=np.bool_)
+            occupied = ndimage.binary_dilation(occupied, structure=cube, iterations=margin)
+        flight = np.where(occupied, OCCUPIED, FREE).astype(np.uint8)
+        res = world.resolution
+        s = voxel_index(start.position, res)
+        lo, hi = np.maximum(s - margin, 0), np.minimum(s + margin + 1, res)
+        block = (slice(lo[0], hi[0]), slice(lo[1], hi[1]), slice(lo[2], hi[2]))
+        flight[block] = np.where(world.labels[block] == FREE, FREE, flight[block])
+        return flight
+
+    def _candidate_views(self, scenario: Scenario, flight: np.ndarray) -> np.ndarray:
+        """Rings of view poses around every tree and crown (``n x 4``), all in free space."""
+        cfg = self.config
+        res = scenario.resolution
+        views = []
+        angles = 2.0 * math.pi * np.arange(cfg.n_azimuths) / cfg.n_azimuths
+        for solid in (*scenario.trees, *scenario.crowns):
+            cx, cy, z0, z1, boundary = _solid_shape(solid)
+            n_levels = max(1, math.ceil((z1 - z0) / cfg.level_spacing - 1e-9))
+            levels = [z0 + (k + 0.5) * (z1 - z0) / n_levels for k in range(n_levels)]
+            levels.append(z1 + cfg.top_clearance)
+            for theta in angles:
+                c, s = math.cos(theta), math.sin(theta)
+                r0 = boundary(c, s)
+                for standoff in cfg.standoffs:
+                    x, y = cx + (r0 + standoff) * c, cy + (r0 + standoff) * s
+                    for z in levels:
+                        views.append((x, y, z, wrap_yaw(theta + math.pi)))
+        arr = np.array(views, dtype=np.float64).reshape(-1, 4)
+        inside = np.all((arr[:, :3] >= 0.0) & (arr[:, :3] <= 1.0), axis=1)
+        arr = arr[inside]
+        idx = voxel_index(arr[:, :3], res)
+        return arr[flight[idx[:, 0], idx[:, 1], idx[:, 2]] == FREE]
+
+    def _visibility(
+        self, mission: Mission, views: np.ndarray
+    ) -> tuple[sparse.csr_matrix, np.ndarray]:
+        """Which tree-surface voxels each view sees (``views x slots``) and slot values."""
+        scenario = mission.world.scenario
+        res = scenario.resolution
+        bare = dataclasses.replace(scenario, targets=np.zeros((0, 3)))
+        blocked = World(bare).labels != FREE
+        taken = np.zeros_like(blocked)
+        slot_sets, weights = [], []
+        for solid in (*scenario.trees, *scenario.crowns):
+            slots = surface_slots(solid_region(solid, res), blocked)
+            slots = slots[~taken[slots[:, 0], slots[:, 1], slots[:, 2]]]
+            if slots.shape[0] == 0:
+                continue
+            taken[slots[:, 0], slots[:, 1], slots[:, 2]] = True
+            slot_sets.append(slots)
+            value = 1.0 / slots.shape[0] if self.config.weighting == "tree" else 1.0
+            weights.append(np.full(slots.shape[0], value))
+        if not slot_sets:
+            return sparse.csr_matrix((views.shape[0], 0)), np.zeros(0)
+        slots = np.concatenate(slot_sets)
+        weight = np.concatenate(weights)
+        keep = ~np.all(slots == voxel_index(scenario.start.position, res), axis=1)
+        slots, weight = slots[keep], weight[keep]
+        virtual = World(dataclasses.replace(bare, targets=voxel_centre(slots, res)))
+        camera = Camera(mission.config.sensor, virtual)
+        scratch = np.zeros_like(virtual.labels)
+        rows, cols = [], []
+        for i, view in enumerate(views):
+            seen = camera.observe(Pose(*view), scratch).visible
+            rows.append(np.full(seen.shape[0], i))
+            cols.append(seen)
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        vis = sparse.csr_matrix(
+            (np.ones(r.shape[0]), (r, c)), shape=(views.shape[0], slots.shape[0])
+        )
+        return vis, weight
+
+    def _routes(self, points: np.ndarray, clear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Travel distance between all node pairs and the roadmap predecessors.
+
+        Clear pairs fly straight; the others take the shortest path over the roadmap:
+        each node joined to its ``roadmap_neighbours`` nearest nodes by clear segments no
+        longer than ``edge_radius`` (the start joins every node it sees).
+        """
+        cfg = self.config
+        euclid = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+        candidate = np.where(clear & (euclid <= cfg.edge_radius), euclid, np.inf)
+        np.fill_diagonal(candidate, np.inf)
+        k = min(cfg.roadmap_neighbours, points.shape[0] - 1)
+        edges = np.zeros_like(clear)
+        if k > 0:
+            nearest = np.argpartition(candidate, k - 1, axis=1)[:, :k]
+            rows = np.repeat(np.arange(points.shape[0]), k)
+            edges[rows, nearest.ravel()] = True
+        edges &= np.isfinite(candidate)
+        edges |= edges.T
+        edges[0, :] = clear[0, :]
+        edges[:, 0] = clear[:, 0]
+        np.fill_diagonal(edges, False)
+        graph = sparse.csr_matrix(np.where(edges, np.maximum(euclid, _TINY), 0.0))
+        dist, pred = shortest_path(graph, method="D", directed=False, return_predecessors=True)
+        dist = np.where(clear, euclid, dist)
+        return dist, pred
+
+    def _select(
+        self, cost: np.ndarray, vis: sparse.csr_matrix, weights: np.ndarray, budget: float
+    ) -> list[int]:
+        """Greedy coverage-per-cost insertion, alternating with TSP re-ordering."""
+        cfg = self.config
+        limit = budget - _BUDGET_EPS
+        tour = [0]
+        covered = np.zeros(weights.shape[0], dtype=np.bool_)
+        vis_bool = vis.astype(np.bool_)
+        tour = self._fill(tour, cost, vis, vis_bool, weights, covered, limit)
+        for _ in range(cfg.improve_rounds):
+            best = _two_opt(tour, cost)
+            nearest = _two_opt(_nearest_neighbour(tour, cost), cost)
+            if _tour_cost(nearest, cost) < _tour_cost(best, cost):
+                best = nearest
+            if _tour_cost(best, cost) >= _tour_cost(tour, cost) - _BUDGET_EPS:
+                break
+            tour = self._fill(best, cost, vis, vis_bool, weights, covered, limit)
+        return tour
+
+    def _fill(
+        self,
+        tour: list[int],
+        cost: np.ndarray,
+        vis: sparse.csr_matrix,
+        vis_bool: sparse.csr_matrix,
+        weights: np.ndarray,
+        covered: np.ndarray,
+        limit: float,
+    ) -> list[int]:
+        """Insert views (cheapest position, best gain per cost) while the budget allows."""
+        in_tour = np.zeros(cost.shape[0], dtype=np.bool_)
+        in_tour[tour] = True
+        length = _tour_cost(tour, cost)
+        while True:
+            gain = np.zeros(cost.shape[0])
+            gain[1:] = vis @ (weights * ~covered)
+            t = np.asarray(tour)
+            at_end = cost[t[-1]]
+            if len(t) > 1:
+                between = cost[t[:-1]] + cost[t[1:]] - cost[t[:-1], t[1:]][:, None]
+                insert = np.vstack([between, at_end[None, :]])
+            else:
+                insert = at_end[None, :]
+            where = np.argmin(insert, axis=0)
+            extra = insert[where, np.arange(cost.shape[0])]
+            ok = ~in_tour & (gain > 0) & np.isfinite(extra) & (length + extra <= limit)
+            if not ok.any():
+                return tour
+            ratio = np.where(ok, gain / np.maximum(extra, self.config.min_cost), -np.inf)
+            v = int(np.argmax(ratio))
+            tour.insert(int(where[v]) + 1, v)
+            in_tour[v] = True
+            length += float(extra[v])
+            covered |= vis_bool[v - 1].toarray().ravel()
+
+    def _expand(
+        self,
+        tour: list[int],
+        nodes: np.ndarray,
+        clear: np.ndarray,
+        pred: np.ndarray,
+    ) -> list[Pose]:
+        """The tour as flyable poses: roadmap detours, shortened, yaw of the next view."""
+        poses: list[Pose] = []
+        for a, b in itertools.pairwise(tour):
+            route = [b] if clear[a, b] else _roadmap_path(pred, a, b)
+            if not route:  # unreachable (never selected: its cost is infinite)
+                break
+            yaw = float(nodes[b, 3])
+            for k in _shortcut([a, *route], clear)[1:]:
+                x, y, z = (float(v) for v in nodes[k, :3])
+                poses.append(Pose(x, y, z, yaw))
+        return poses
+
+
+def _solid_shape(solid: Tree | Crown):
+    """Axis centre, vertical extent and the horizontal boundary distance of a solid."""
+    if isinstance(solid, Crown):
+        cx, cy, cz = solid.center
+        rx, ry, rz = solid.radii
+
+        def ellipse(c: float, s: float) -> float:
+            return 1.0 / math.sqrt((c / rx) ** 2 + (s / ry) ** 2)
+
+        return cx, cy, cz - rz, cz + rz, ellipse
+    lo, hi = solid.box
+    hx, hy = 0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])
+
+    def square(c: float, s: float) -> float:
+        along_x = hx / abs(c) if abs(c) > _TINY else math.inf
+        along_y = hy / abs(s) if abs(s) > _TINY else math.inf
+        return min(along_x, along_y)
+
+    return 0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0, float(hi[2]), square
+
+
+def _yaw_differs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Elementwise: the two yaws are different directions."""
+    return np.abs(np.angle(np.exp(1j * (a - b)))) > _YAW_TOL
+
+
+def _tour_cost(tour: list[int], cost: np.ndarray) -> float:
+    t = np.asarray(tour)
+    return float(cost[t[:-1], t[1:]].sum()) if len(t) > 1 else 0.0
+
+
+def _nearest_neighbour(tour: list[int], cost: np.ndarray) -> list[int]:
+    """Nearest-neighbour order of the tour's nodes from its fixed start ``tour[0]``."""
+    left = set(tour[1:])
+    order = [tour[0]]
+    while left:
+        rest = np.fromiter(left, dtype=np.int64)
+        nxt = int(rest[np.argmin(cost[order[-1], rest])])
+        order.append(nxt)
+        left.remove(nxt)
+    return order
+
+
+def _two_opt(tour: list[int], cost: np.ndarray) -> list[int]:
+    """2-opt on an open path with a fixed first node (symmetric costs)."""
+    t = list(tour)
+    n = len(t)
+    improved = True
+    while improved:
+        improved = False
+        for i in range(1, n - 1):
+            a = t[i - 1]
+            for j in range(i + 1, n):
+                b, c = t[i], t[j]
+                d = t[j + 1] if j + 1 < n else None
+                before = cost[a, b] + (cost[c, d] if d is not None else 0.0)
+                after = cost[a, c] + (cost[b, d] if d is not None else 0.0)
+                if after < before - 1e-12:
+                    t[i : j + 1] = t[i : j + 1][::-1]
+                    improved = True
+    return t
+
+
+def _roadmap_path(pred: np.ndarray, a: int, b: int) -> list[int]:
+    """Nodes after ``a`` up to ``b`` on the shortest roadmap path (empty if none)."""
+    path = [b]
+    while path[-1] != a:
+        p = int(pred[a, path[-1]])
+        if p == _NO_PATH or p < 0:
+            return []
+        path.append(p)
+    return path[::-1][1:]
+
+
+def _shortcut(route: list[int], clear: np.ndarray) -> list[int]:
+    """Drop intermediate nodes whose bypass is clear (string pulling)."""
+    if len(route) <= 2:
+        return route
+    out = [route[0]]
+    i = 0
+    while i < len(route) - 1:
+        j = len(route) - 1
+        while j > i + 1 and not clear[route[i], route[j]]:
+            j -= 1
+        out.append(route[j])
+        i = j
+    return out
