@@ -5,4 +5,6 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/ruff check src tests benchmarks
 .venv/bin/ruff format --check src tests benchmarks
+# small matrices: multi-threaded BLAS only adds latency (see src/ipp3d/cli/main.py)
+export OPENBLAS_NUM_THREADS=1
 exec .venv/bin/python -m pytest -q "$@"

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
+# small matrices: multi-threaded BLAS only adds latency (set before numpy loads)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import pytest
 
 from ipp3d.world import World, random_orchard

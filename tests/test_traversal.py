@@ -267,3 +267,14 @@ def test_margin_at_the_grid_boundary():
     labels = _grid(10)
     # a path along the grid edge: outside voxels count as clear
     assert _clear(labels, (0.05, 0.05, 0.05), (0.95, 0.05, 0.05), margin=2)
+
+
+def test_margin_start_voxel_is_exempt_so_the_robot_can_back_off():
+    labels = _grid(10)
+    labels[0, 6, 5] = OCCUPIED  # discovered right next to the robot's voxel (0, 5, 5)
+    away = (0.05, 0.25, 0.55)  # straight away from it, along -y
+    assert _clear(labels, A, away, margin=1)
+    # moving along the obstacle keeps the next voxel inside its margin: refused
+    assert not _clear(labels, A, (0.15, 0.55, 0.55), margin=1)
+    # the exemption is for the start voxel only
+    assert not _clear(labels, away, A, margin=1)

@@ -98,7 +98,9 @@ def segment_clear_with_margin(
 
     Every crossed voxel must be known free; every voxel within ``margin`` voxels
     (Chebyshev distance) of a crossed voxel must be free or unknown, i.e. not a known
-    obstacle. Voxels outside the grid count as clear for the margin.
+    obstacle. The start voxel is exempt from the margin: a robot that learns of an
+    obstacle right next to it must still be able to move away. Voxels outside the grid
+    count as clear for the margin.
     """
     res = labels.shape[0]
     n = traverse_segment(p0, p1, res, buf)
@@ -106,7 +108,7 @@ def segment_clear_with_margin(
         i, j, l = buf[k, 0], buf[k, 1], buf[k, 2]
         if labels[i, j, l] != free:
             return False
-        if margin > 0:
+        if margin > 0 and k > 0:
             for a in range(max(i - margin, 0), min(i + margin + 1, res)):
                 for b in range(max(j - margin, 0), min(j + margin + 1, res)):
                     for c in range(max(l - margin, 0), min(l + margin + 1, res)):
