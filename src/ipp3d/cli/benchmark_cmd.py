@@ -14,21 +14,11 @@ from ipp3d.cli.common import (
     add_config_args,
     load_mission_config,
     positive_float,
+    positive_int,
     seed_int,
 )
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.benchmark import DEFAULT_SEED0, Protocol, run_benchmark
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def parse_planner_options(items: list[str]) -> dict[str, dict[str, Any]]:

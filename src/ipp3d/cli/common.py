@@ -44,6 +44,17 @@ def seed_int(text: str) -> int:
     return value
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def add_config_args(p: argparse.ArgumentParser) -> None:
     """``--config FILE`` and repeated ``--set key=value`` overrides."""
     p.add_argument("--config", type=Path, help="mission config YAML (see configs/)")

@@ -31,5 +31,11 @@ def run(args: argparse.Namespace) -> int:
     scenario = make_scenario(args.scenario, args.seed, config.orchard)
     World(scenario)
     scenario.save(args.out)
-    print(f"wrote {args.out} ({len(scenario.trees)} trees, {len(scenario.targets)} targets)")
+    parts = [f"{len(scenario.trees)} trees"]
+    crowns = getattr(scenario, "crowns", ())
+    if crowns:
+        parts.append(f"{len(crowns)} crowns")
+    if scenario.obstacles:
+        parts.append(f"{len(scenario.obstacles)} obstacles")
+    print(f"wrote {args.out} ({', '.join(parts)}, {len(scenario.targets)} targets)")
     return 0

@@ -75,6 +75,10 @@ YAW_ARROW_WIDTH = 1.0
 MAX_YAW_ARROWS = 60
 """At most this many yaw arrows along the path (evenly spaced, the last pose included)."""
 
+CROWN_MESH_AZIMUTH = 12
+"""Quads around an ellipsoidal crown (coarse: enough to read the shape, cheap to draw)."""
+CROWN_MESH_POLAR = 6
+
 GRAPH_COLOUR = "#8e44ad"
 GRAPH_SIZE = 22.0
 GRAPH_EDGE_WIDTH = 0.9
@@ -312,6 +316,9 @@ def draw_frame(fig: Figure, world: World, state: FrameState, title: str | None =
     handles: list[Artist] = []
     if scenario.trees:
         handles.append(_draw_boxes(ax, [t.box for t in scenario.trees], TREE_STYLE, "trees"))
+    crowns = getattr(scenario, "crowns", ())
+    if crowns:
+        handles.append(_draw_crowns(ax, crowns, TREE_STYLE))
     if scenario.obstacles:
         boxes = [o.box for o in scenario.obstacles]
         handles.append(_draw_boxes(ax, boxes, OBSTACLE_STYLE, "obstacles"))
@@ -415,6 +422,39 @@ def _draw_boxes(
         )
     )
     return Patch(facecolor=style.face, edgecolor=style.edge, alpha=style.legend_alpha, label=label)
+
+
+def _draw_crowns(ax: Axes3D, crowns: Sequence, style: _BoxStyle) -> Patch:
+    """Draw ellipsoidal crowns as coarse translucent meshes (clipped to the workspace)."""
+    u = np.linspace(0.0, 2.0 * np.pi, CROWN_MESH_AZIMUTH + 1)
+    v = np.linspace(0.0, np.pi, CROWN_MESH_POLAR + 1)
+    unit = np.stack(
+        [
+            np.outer(np.cos(u), np.sin(v)),
+            np.outer(np.sin(u), np.sin(v)),
+            np.outer(u * 0 + 1, np.cos(v)),
+        ],
+        axis=-1,
+    )
+    polys = []
+    for crown in crowns:
+        pts = np.clip(np.asarray(crown.center) + unit * np.asarray(crown.radii), 0.0, 1.0)
+        for i in range(CROWN_MESH_AZIMUTH):
+            for j in range(CROWN_MESH_POLAR):
+                polys.append(pts[[i, i + 1, i + 1, i], [j, j, j + 1, j + 1]])
+    ax.add_collection3d(
+        Poly3DCollection(
+            polys,
+            facecolors=style.face,
+            edgecolors=style.edge,
+            linewidths=BOX_EDGE_WIDTH / 2,
+            alpha=style.alpha,
+            zorder=Z_BOXES,
+        )
+    )
+    return Patch(
+        facecolor=style.face, edgecolor=style.edge, alpha=style.legend_alpha, label="crowns"
+    )
 
 
 def _draw_targets(ax: Axes3D, targets: np.ndarray, discovered: np.ndarray) -> list[Artist]:
