@@ -433,3 +433,14 @@ def test_other_resolution():
     assert occupied[5, 5:15, :13].all()
     assert np.count_nonzero(occupied) == 20 + 10 * 13
     assert tuple(world.target_voxels[0]) == (11, 12, 10)
+
+
+def test_scenario_equality_compares_targets_elementwise():
+    from ipp3d.world import random_orchard
+
+    a, b = random_orchard(0), random_orchard(0)
+    assert a == b
+    assert a != random_orchard(1)
+    moved = Scenario(a.resolution, a.expected_targets, a.start, a.trees, a.obstacles,
+                     a.targets + 0.001, a.name)  # fmt: skip
+    assert a != moved

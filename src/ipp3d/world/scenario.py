@@ -28,7 +28,7 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -98,9 +98,12 @@ class Crown:
         return c - r, c + r
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
-    """A world description; see the module docstring for the file format."""
+    """A world description; see the module docstring for the file format.
+
+    Two scenarios are equal when every field is (targets compared element-wise).
+    """
 
     resolution: int
     expected_targets: float
@@ -116,6 +119,18 @@ class Scenario:
         targets = np.asarray(self.targets, dtype=np.float64).reshape(-1, 3)
         targets.setflags(write=False)
         object.__setattr__(self, "targets", targets)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name))
+            if f.name == "targets"
+            else getattr(self, f.name) == getattr(other, f.name)
+            for f in fields(self)
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # holds an array: not hashable
 
     # -- serialisation -------------------------------------------------------------------
     @classmethod
