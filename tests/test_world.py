@@ -436,8 +436,6 @@ def test_other_resolution():
 
 
 def test_scenario_equality_compares_targets_elementwise():
-    from ipp3d.world import random_orchard
-
     a, b = random_orchard(0), random_orchard(0)
     assert a == b
     assert a != random_orchard(1)
