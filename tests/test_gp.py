@@ -252,3 +252,20 @@ def test_gp_config_from_dict_types():
     assert GPConfig() == GPConfig.from_dict({})
     assert GPConfig().nu == 0.5
     assert GPConfig().length_scale == 0.5
+
+
+def test_public_whitened_gives_the_posterior_covariance():
+    from ipp3d.belief.gp import IncrementalGP, embed_actions, matern
+
+    rng = np.random.default_rng(5)
+    gp = IncrementalGP()
+    gp.add(rng.uniform(size=(12, 4)), rng.uniform(size=12))
+    actions = rng.uniform(size=(5, 4))
+    w = gp.whitened(actions)
+    emb = embed_actions(actions, gp.config.yaw_scale)
+    d = np.linalg.norm(emb[:, None] - emb[None], axis=-1) / gp.config.length_scale
+    cov = matern(d, gp.config.nu, gp.config.prior_var) - w.T @ w
+    np.testing.assert_allclose(np.diag(cov), gp.predict_var(actions), atol=1e-12)
+    chol = gp.cholesky
+    assert chol.shape == (12, 12)
+    assert not chol.flags.writeable

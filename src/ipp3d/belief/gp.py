@@ -160,6 +160,21 @@ class IncrementalGP:
         self._n = n + m
 
     # -- prediction ----------------------------------------------------------------------
+    @property
+    def cholesky(self) -> np.ndarray:
+        """Lower Cholesky factor ``L`` of ``K + sigma_n^2 I``, ``n x n`` (a read-only view)."""
+        view = self._chol[: self._n, : self._n]
+        view.flags.writeable = False
+        return view
+
+    def whitened(self, actions: np.ndarray) -> np.ndarray:
+        """``W = L^-1 K(X, A)`` (``n x q``) for ``q x 4`` actions ``A``.
+
+        The posterior covariance between actions is ``K(A, A) - W^T W``: planners that
+        simulate future observations use it without copying the GP.
+        """
+        return self._whitened(actions)
+
     def _whitened(self, actions: np.ndarray) -> np.ndarray:
         xs = embed_actions(actions, self.config.yaw_scale)
         ks = self.kernel(self.train_x, xs)

@@ -284,7 +284,7 @@ class CmaesPlanner(Planner):
         cov = matern(gaps / gcfg.length_scale, gcfg.nu, gcfg.prior_var)
         if gp.n:
             # the GP's whitened cross-covariance L^-1 K(X, A): posterior cov = K - W^T W
-            w = gp._whitened(flat).reshape(gp.n, n_pop, horizon)
+            w = gp.whitened(flat).reshape(gp.n, n_pop, horizon)
             cov = cov - np.einsum("npi,npj->pij", w, w)
         noisy = cov + (gcfg.noise_var + _JITTER) * np.eye(horizon)
         try:
