@@ -168,3 +168,16 @@ def test_protocol_specs_cover_seeds() -> None:
         (w, t) for w in (50, 51, 52) for t in (0, 1)
     }
     assert all(MissionConfig.from_dict(s.config).budget == 1.0 for s in specs)
+
+
+def test_planners_can_be_added_to_a_folder_but_not_reconfigured(tmp_path: Path) -> None:
+    run_benchmark(Protocol(("random",), "random", 1, 1, 0.5), tmp_path, progress=False)
+    rows = run_benchmark(
+        Protocol(("random", "greedy"), "random", 1, 1, 0.5), tmp_path, progress=False
+    )
+    assert sorted(r["planner"] for r in rows) == ["greedy", "random"]
+    stored = json.loads((tmp_path / "protocol.json").read_text())["planners"]
+    assert stored == {"random": {}, "greedy": {}}
+    changed = Protocol(("greedy",), "random", 1, 1, 0.5, planner_options={"greedy": {"beta": 2}})
+    with pytest.raises(ConfigError, match="greedy options"):
+        run_benchmark(changed, tmp_path, progress=False)

@@ -114,13 +114,17 @@ class Protocol:
             make_planner(name, self.planner_options.get(name, {}))
 
     def fingerprint(self) -> dict[str, Any]:
-        """The fields that must match when a folder is resumed."""
+        """What a folder records: shared fields must match on resume; planners may be added.
+
+        ``planners`` maps each planner ever run in the folder to its options, so a
+        planner's missions are never mixed across different settings.
+        """
         return {
             "scenario": self.scenario,
             "budget": self.budget,
             "seed0": self.seed0,
             "config": self.config.replace(budget=self.budget).to_dict(),
-            "planner_options": {k: self.planner_options[k] for k in sorted(self.planner_options)},
+            "planners": {name: dict(self.planner_options.get(name, {})) for name in self.planners},
         }
 
     def specs(self) -> Iterator[MissionSpec]:
@@ -362,20 +366,27 @@ def prepare_folder(protocol: Protocol, out: Path) -> MissionLog:
     """Create or reopen a benchmark folder, refusing a different protocol."""
     out.mkdir(parents=True, exist_ok=True)
     proto_path = out / "protocol.json"
-    fingerprint = protocol.fingerprint()
+    fingerprint = json.loads(json.dumps(protocol.fingerprint()))  # as stored: plain JSON
     if proto_path.exists():
         try:
             stored = json.loads(proto_path.read_text())
-        except json.JSONDecodeError:
+            stored_planners = dict(stored["planners"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             raise ConfigError(f"{proto_path}: corrupt protocol file") from None
-        if stored != json.loads(json.dumps(fingerprint)):
-            diff = sorted(
-                k for k in fingerprint if stored.get(k) != json.loads(json.dumps(fingerprint[k]))
-            )
+        diff = sorted(k for k in fingerprint if k != "planners" and stored.get(k) != fingerprint[k])
+        diff += [
+            f"{name} options"
+            for name, opts in fingerprint["planners"].items()
+            if name in stored_planners and stored_planners[name] != opts
+        ]
+        if diff:
             raise ConfigError(
                 f"{out} holds a benchmark with a different protocol ({', '.join(diff)} differ); "
                 "use another --out folder"
             )
+        if set(fingerprint["planners"]) - set(stored_planners):
+            fingerprint["planners"] = {**stored_planners, **fingerprint["planners"]}
+            atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
     else:
         atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
     return MissionLog(out / "missions.csv")
