@@ -2,7 +2,9 @@
 
 from ipp3d.planners import cmaes as cmaes
 from ipp3d.planners import greedy, random_planner, waypoints
+from ipp3d.planners import mcts as mcts
 from ipp3d.planners import oracle as oracle
+from ipp3d.planners import rig_tree as rig_tree
 from ipp3d.planners import rl as rl
 from ipp3d.planners.base import (
     Decision,
