@@ -20,7 +20,7 @@ ppo:
   gamma: 1.0               # discount (undiscounted, as in the paper)
   gae_lambda: 0.95         # GAE lambda (1.0 = Monte-Carlo returns)
   value_coef: 0.5          # value-loss weight
-  entropy_coef: 0.01       # entropy-bonus weight
+  entropy_coef: 0.0        # entropy bonus; 0.01 flattened the warm-started policy (docs/rl.md)
   max_grad_norm: 10.0      # gradient-norm clip
   normalize_advantages: true  # standardise advantages per minibatch
 
@@ -51,6 +51,6 @@ mission:                   # mission components; see configs/mission.yaml for ev
     k: 20                  # sampled candidate positions K of the dynamic graph
   reward:
     alpha: 1.0             # weight of the exploration term r_e
-    delta: 0.01            # weight of the target term r_u (0 = exploration-only)
+    delta: 0.1             # weight of r_u; the SPEC's 0.01 lets r_e dominate here (docs/rl.md)
     mu_th: 0.4             # UCB threshold of the high-interest set
     trace_set: candidates  # high-interest set over the step's candidates (paper text)

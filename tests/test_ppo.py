@@ -166,4 +166,7 @@ def test_train_config_is_validated() -> None:
         TrainConfig.from_dict({"ppo": {"epoch": 3}})
     config = TrainConfig.from_yaml(Path(__file__).parents[1] / "configs" / "dynamic-k20.yaml")
     assert config.mission.graph.k == 20
-    assert config.ppo == PPOConfig()
+    # SPEC section 7 except the entropy bonus; reward delta raised (both in docs/rl.md)
+    assert config.ppo == PPOConfig(entropy_coef=0.0)
+    assert config.mission.reward.delta == pytest.approx(0.1)
+    assert config.imitation.episodes > 0

@@ -99,6 +99,8 @@ class InProcessBackend:
 
 
 _PROCESS_WORKER: RolloutWorker | None = None
+_CHUNKS_PER_WORKER = 2
+"""Tasks per local worker and batch."""
 
 
 def _init_process(*args: Any) -> None:
@@ -131,7 +133,11 @@ class LocalBackend:
         )
 
     def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
-        futures = [self.pool.submit(_run_in_process, weights, [int(e)]) for e in episodes]
+        # a few chunks per worker: balances uneven episode lengths while sending the
+        # weights (2 MB) only a few times per batch
+        n_chunks = min(len(episodes), _CHUNKS_PER_WORKER * self.n_workers)
+        chunks = [[int(e) for e in episodes[i::n_chunks]] for i in range(n_chunks)]
+        futures = [self.pool.submit(_run_in_process, weights, c) for c in chunks]
         out = [t for f in futures for t in f.result()]
         return sorted(out, key=lambda t: t.episode)
 

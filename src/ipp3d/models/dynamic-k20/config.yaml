@@ -1,48 +1,103 @@
-# Training config of the shipped rl policy: dynamic graph with K = 20, full reward.
-# Load with `ipp3d train --config configs/dynamic-k20.yaml --out runs/dynamic-k20`.
-# Every field is optional (defaults = SPEC section 7); unknown keys are an error.
-
-seed: 0                    # seeds network init, minibatch order and every episode
-total_steps: 440000        # environment interactions (executed actions), paper scale
-episodes_per_update: 12    # episodes per PPO update: the 12 parallel environments
-workers: 2                 # local rollout processes (0 = in the training process)
-torch_threads: 1           # torch threads of the PPO update (1 is fastest on a busy 2-core box)
-checkpoint_every_s: 180.0  # wall-clock seconds between atomic checkpoints
-tensorboard: true          # TensorBoard event files under <out>/tb
-
+seed: 0
+total_steps: 440000
+episodes_per_update: 12
+workers: 2
+torch_threads: 1
+checkpoint_every_s: 180.0
+tensorboard: true
 ppo:
-  clip: 0.2                # surrogate clipping epsilon
-  epochs: 8                # passes over each batch
-  minibatch: 64            # samples per optimisation step
-  lr: 1.0e-4               # initial Adam learning rate
-  lr_decay: 0.96           # multiplicative LR decay ...
-  lr_decay_every: 32       # ... every this many updates
-  gamma: 1.0               # discount (undiscounted, as in the paper)
-  gae_lambda: 0.95         # GAE lambda (1.0 = Monte-Carlo returns)
-  value_coef: 0.5          # value-loss weight
-  entropy_coef: 0.01       # entropy-bonus weight
-  max_grad_norm: 10.0      # gradient-norm clip
-  normalize_advantages: true  # standardise advantages per minibatch
-
-policy:                    # network (SPEC section 6)
-  embed_dim: 128           # width of embeddings, attention and LSTM
-  n_heads: 4               # attention heads (encoder and decoder)
-  n_layers: 1              # transformer encoder layers
-  ff_dim: 512              # encoder feed-forward width
-  tanh_clip: 10.0          # pointer logits = tanh_clip * tanh(q.k / sqrt(d))
-  ucb_beta: 1.0            # std weight of the derived UCB node features
-
-episode:                   # how training episodes are drawn
-  layout: grid             # 5x5 training orchard (test worlds use the random layout)
-  budget_low: 7.0          # episode budget ~ uniform [budget_low, budget_high]
+  clip: 0.2
+  epochs: 8
+  minibatch: 64
+  lr: 0.0001
+  lr_decay: 0.96
+  lr_decay_every: 32
+  gamma: 1.0
+  gae_lambda: 0.95
+  value_coef: 0.5
+  entropy_coef: 0.0
+  max_grad_norm: 10.0
+  normalize_advantages: true
+policy:
+  embed_dim: 128
+  n_heads: 4
+  n_layers: 1
+  ff_dim: 512
+  tanh_clip: 10.0
+  ucb_beta: 1.0
+imitation:
+  episodes: 100
+  epochs: 6
+  batch_episodes: 16
+  lr: 0.001
+  value_coef: 0.5
+  teacher_beta: 1.0
+episode:
+  layout: grid
+  budget_low: 7.0
   budget_high: 9.0
-  max_steps: 256           # truncate after this many actions
-
-mission:                   # mission components; see configs/mission.yaml for every field
+  max_steps: 256
+mission:
+  budget: 10.0
+  max_steps: 256
+  obs_interval: 0.2
+  initial_scan: true
+  orchard:
+    n_trees: 25
+    tree_width: 0.06
+    height_range:
+    - 0.2
+    - 0.99
+    targets_range:
+    - 200
+    - 250
+    expected_targets: 225.0
+    resolution: 50
+    min_spacing: 0.1
+    centre_margin: 0.06
+    grid_centres:
+    - 0.1
+    - 0.3
+    - 0.5
+    - 0.7
+    - 0.9
+    fruit_min_height: 0.1
+    start:
+    - 0.0
+    - 0.0
+    - 0.0
+    - 1.5707963267948966
+    max_layout_tries: 10000
+  sensor:
+    fov_h_deg: 90.0
+    fov_v_deg: 90.0
+    max_range: 0.24
+    rays_per_axis: 48
+    occlusion: true
+  gp:
+    length_scale: 0.5
+    nu: 0.5
+    prior_var: 1.0
+    noise_var: 0.0001
+    yaw_scale: 0.7071067811865475
+    initial_capacity: 256
   graph:
-    k: 20                  # sampled candidate positions K of the dynamic graph
+    k: 20
+    radius_min: 0.1
+    radius_max: 0.3
+    yaws:
+    - 0.0
+    - 1.5707963267948966
+    - 3.141592653589793
+    - 4.71238898038469
+    yaw_cost: 0.05
+    margin_voxels: 1
+    max_sample_tries: 400
+    sample_batch: 40
   reward:
-    alpha: 1.0             # weight of the exploration term r_e
-    delta: 0.01            # weight of the target term r_u (0 = exploration-only)
-    mu_th: 0.4             # UCB threshold of the high-interest set
-    trace_set: candidates  # high-interest set over the step's candidates (paper text)
+    alpha: 1.0
+    delta: 0.1
+    beta: 1.0
+    mu_th: 0.4
+    trace_set: candidates
+    workspace_grid: 8
