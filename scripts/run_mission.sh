@@ -3,4 +3,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-exec .venv/bin/ipp3d mission --planner greedy --scenario random --seed 0 --budget 10 --out out/ "$@"
+exec .venv/bin/ipp3d mission --planner rl --scenario random --seed 0 --budget 10 --out out/ "$@"
