@@ -59,9 +59,14 @@ def test_planner_contract(planner_name: str, test_world: World, tmp_path: Path) 
     config = MissionConfig(budget=CONTRACT_BUDGET)
     options = planner_options(planner_name, tmp_path)
     planner = make_planner(planner_name, options)
+    step_time = getattr(planner.config, "step_time", None)
+    if step_time is not None:
+        # one untimed decision first: compiling JIT kernels is not a per-step cost
+        warm = Mission(test_world, config, seed=1)
+        planner.reset(warm, np.random.default_rng(1))
+        planner.plan(warm)
     mission = Mission(test_world, config, seed=0)
     planner.reset(mission, np.random.default_rng(0))
-    step_time = getattr(planner.config, "step_time", None)
     while not planner.finished(mission):
         t0 = time.perf_counter()
         decision = planner.plan(mission)
