@@ -55,17 +55,22 @@ def positive_int(text: str) -> int:
     return value
 
 
-def add_config_args(p: argparse.ArgumentParser) -> None:
-    """``--config FILE`` and repeated ``--set key=value`` overrides."""
-    p.add_argument("--config", type=Path, help="mission config YAML (see configs/)")
+def add_override_arg(p: argparse.ArgumentParser, example: str = "graph.k=30") -> None:
+    """Repeated ``--set key=value`` config overrides (collected in ``args.overrides``)."""
     p.add_argument(
         "--set",
         dest="overrides",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a config field, e.g. --set graph.k=30 (repeatable)",
+        help=f"override a config field, e.g. --set {example} (repeatable)",
     )
+
+
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """``--config FILE`` and repeated ``--set key=value`` overrides."""
+    p.add_argument("--config", type=Path, help="mission config YAML (see configs/)")
+    add_override_arg(p)
 
 
 def load_mission_config(args: argparse.Namespace) -> MissionConfig:

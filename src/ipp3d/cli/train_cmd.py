@@ -6,18 +6,11 @@ import argparse
 import collections
 from pathlib import Path
 
-from ipp3d.cli.common import seed_int
+from ipp3d.cli.common import add_override_arg, positive_int, seed_int
 from ipp3d.errors import ConfigError
 
 RECENT_UPDATES = 10
 """Updates averaged for the progress bar's recent % discovered."""
-
-
-def _positive_int(text: str) -> int:
-    value = seed_int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -28,15 +21,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=seed_int, help="rollout workers (overrides the config)")
     p.add_argument("--ray-address", help="run rollouts as Ray actors on this cluster ('auto' ok)")
     p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoint")
-    p.add_argument("--total-steps", type=_positive_int, help="env interactions to train for")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config field, e.g. --set ppo.lr=3e-4 (repeatable)",
-    )
+    p.add_argument("--total-steps", type=positive_int, help="env interactions to train for")
+    add_override_arg(p, example="ppo.lr=3e-4")
     p.set_defaults(run=run)
 
 
