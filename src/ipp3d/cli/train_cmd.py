@@ -51,8 +51,14 @@ def run(args: argparse.Namespace) -> int:
     recent: collections.deque[float] = collections.deque(maxlen=RECENT_UPDATES)
 
     def on_update(trainer: Trainer, row: dict[str, float]) -> None:
+        steps = min(int(row["env_steps"]), config.total_steps)
+        if not recent:
+            # Rate and ETA count from the first update of this process: steps restored by
+            # --resume and the time of the warm start would otherwise inflate or skew them.
+            bar.reset(total=config.total_steps)
+            bar.initial = steps
         recent.append(row["discovered_pct_mean"])
-        bar.n = min(int(row["env_steps"]), config.total_steps)
+        bar.n = steps
         bar.set_postfix(
             upd=int(row["update"]),
             found=f"{sum(recent) / len(recent):.1f}%",

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from ipp3d._parent_watch import exit_with_parent
 from ipp3d.errors import ConfigError
 from ipp3d.mission.config import MissionConfig
 from ipp3d.planners.base import make_planner, planner_class
@@ -201,8 +202,13 @@ def run_spec(spec: MissionSpec, grid: tuple[float, ...]) -> dict[str, Any]:
     return row
 
 
-def _worker_init() -> None:
-    """Keep each worker on one core and load the compiled kernels before timing anything."""
+def _worker_init(in_pool: bool = True) -> None:
+    """Keep each worker on one core and load the compiled kernels before timing anything.
+
+    ``in_pool``: this is a local pool worker, which exits if the benchmark process dies.
+    """
+    if in_pool:
+        exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
@@ -288,7 +294,7 @@ def run_local(
     crashes: dict[tuple[str, int, int], int] = {}
     pending = list(specs)
     if workers <= 1:
-        _worker_init()
+        _worker_init(in_pool=False)
         for spec in pending:
             on_row(run_spec(spec, grid))
         return
@@ -357,7 +363,7 @@ def run_ray(
 
 
 def _ray_task(spec: MissionSpec, grid: tuple[float, ...]) -> dict[str, Any]:
-    _worker_init()
+    _worker_init(in_pool=False)  # Ray owns its workers' lifetime
     return run_spec(spec, grid)
 
 

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from ipp3d._parent_watch import exit_with_parent
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig
 from ipp3d.policy.rollout import EpisodeEnv, Trajectory, run_episode
 
@@ -105,6 +106,7 @@ _CHUNKS_PER_WORKER = 2
 
 def _init_process(*args: Any) -> None:
     global _PROCESS_WORKER
+    exit_with_parent()
     _PROCESS_WORKER = RolloutWorker(*args, threads=1)
 
 
