@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -33,12 +34,11 @@ def _alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    # a zombie still answers kill(0); it has exited
+    stat = Path(f"/proc/{pid}/stat")  # a zombie still answers kill(0) but has exited
     try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().split(")")[-1].split()[0] != "Z"
+        return stat.read_text().rsplit(")", 1)[-1].split()[0] != "Z"
     except FileNotFoundError:
-        return os.path.exists(f"/proc/{pid}") or sys.platform != "linux"
+        return sys.platform != "linux"
 
 
 def test_worker_exits_when_parent_is_killed(tmp_path) -> None:
