@@ -6,9 +6,11 @@ seed: 0                    # seeds network init, minibatch order and every episo
 total_steps: 440000        # environment interactions (executed actions), paper scale
 episodes_per_update: 12    # episodes per PPO update: the 12 parallel environments
 workers: 2                 # local rollout processes (0 = in the training process)
-torch_threads: 1           # torch threads of the PPO update (1 is fastest on a busy 2-core box)
+torch_threads: 2           # torch threads of the PPO update; rollouts and updates alternate, so
+                           # both cores serve the update (1.8x faster than 1 on 2 idle cores)
 checkpoint_every_s: 180.0  # wall-clock seconds between atomic checkpoints
 tensorboard: true          # TensorBoard event files under <out>/tb
+keep_snapshots: true       # keep every checkpoint's policy under <out>/snapshots/ for selection
 
 ppo:
   clip: 0.2                # surrogate clipping epsilon

@@ -13,7 +13,15 @@ from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import POLICY_FILE, TRAINER_FILE, load_policy
 from ipp3d.policy.imitation import ImitationConfig
 from ipp3d.policy.network import PolicyConfig
-from ipp3d.policy.ppo import PPOConfig, TrainConfig, Trainer, gae, train
+from ipp3d.policy.ppo import (
+    CURVE_FILE,
+    PPOConfig,
+    TrainConfig,
+    Trainer,
+    gae,
+    snapshot_path,
+    train,
+)
 from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory
 from ipp3d.policy.toy import ToyConfig
 from ipp3d.policy.workers import InProcessBackend
@@ -81,6 +89,11 @@ def test_one_iteration_on_a_tiny_world_local_processes(tmp_path: Path) -> None:
     assert trainer.env_steps > 0
     assert (tmp_path / "run" / "checkpoint" / POLICY_FILE).is_file()
     assert (tmp_path / "run" / "metrics.csv").read_text().count("\n") == 2
+    # the final checkpoint keeps a snapshot of the policy and redraws the training curve
+    snap = snapshot_path(tmp_path / "run", 1)
+    assert snap.is_file()
+    assert load_policy(snap).config == config.policy
+    assert (tmp_path / "run" / CURVE_FILE).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_greedy_warm_start_clones_the_teacher(tmp_path: Path) -> None:

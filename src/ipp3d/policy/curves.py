@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
 
+from ipp3d.world.scenario import atomic_write_bytes
+
 SMOOTH_UPDATES = 10
 """Width of the moving average drawn over the per-update values."""
+CURVE_DPI = 110
+"""Resolution of the training-curve PNG."""
 PANELS = (
     ("discovered_pct_mean", "% targets discovered (training worlds)"),
     ("return_mean", "episode return"),
@@ -55,7 +60,9 @@ def plot_training_curve(metrics_csv: Path, out_png: Path, title: str = "") -> No
     if title:
         fig.suptitle(title)
     fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=CURVE_DPI)
+    plt.close(fig)
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png, dpi=110)
-    plt.close(fig)
+    atomic_write_bytes(out_png, buf.getvalue())

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -130,6 +131,9 @@ class TrainConfig(Config):
     """Wall-clock seconds between checkpoints (one is always written at the end)."""
     tensorboard: bool = True
     """Write TensorBoard event files under ``<out>/tb``."""
+    keep_snapshots: bool = True
+    """Also keep the policy of every checkpoint as ``<out>/snapshots/update-NNNNN.safetensors``
+    (1.9 MB each) for model selection on validation worlds."""
     ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
     policy: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
     imitation: ImitationConfig = dataclasses.field(default_factory=ImitationConfig)
@@ -396,12 +400,13 @@ class Trainer:
         self.backend.close()
 
 
-def write_rows(path: Path, columns: list[str], rows: list[dict[str, float]]) -> None:
-    """A small CSV file of ``rows``."""
-    with Path(path).open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
+def write_rows(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> None:
+    """A small CSV file of ``rows``, written atomically."""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(Path(path), buf.getvalue())
 
 
 class RunLogger:
@@ -413,10 +418,7 @@ class RunLogger:
         if resume_update and self.path.is_file():
             with self.path.open(newline="") as fh:
                 rows = [r for r in csv.DictReader(fh) if int(r["update"]) <= resume_update]
-        with self.path.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=METRIC_COLUMNS)
-            writer.writeheader()
-            writer.writerows(rows)
+        write_rows(self.path, list(METRIC_COLUMNS), rows)  # a resumed run drops later rows
         self.writer: Any = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -426,7 +428,7 @@ class RunLogger:
     def log(self, row: dict[str, float]) -> None:
         """Append one update's metrics."""
         with self.path.open("a", newline="") as fh:
-            csv.DictWriter(fh, fieldnames=METRIC_COLUMNS).writerow(
+            csv.DictWriter(fh, fieldnames=METRIC_COLUMNS, lineterminator="\n").writerow(
                 {k: row[k] for k in METRIC_COLUMNS}
             )
         if self.writer is not None:
@@ -440,6 +442,28 @@ class RunLogger:
         """Close the TensorBoard writer."""
         if self.writer is not None:
             self.writer.close()
+
+
+SNAPSHOT_DIR = "snapshots"
+"""Run sub-folder of the per-checkpoint policy snapshots."""
+CURVE_FILE = "training-curve.png"
+"""Training-curve figure of a run, redrawn at every checkpoint."""
+
+
+def snapshot_path(out: Path, update: int) -> Path:
+    """Where the policy snapshot of ``update`` lives in run folder ``out``."""
+    return Path(out) / SNAPSHOT_DIR / f"update-{update:05d}.safetensors"
+
+
+def _checkpoint(trainer: Trainer, out: Path) -> None:
+    """Checkpoint, snapshot and training curve of ``trainer`` into run folder ``out``."""
+    trainer.save(out / "checkpoint")
+    if trainer.config.keep_snapshots:
+        save_policy(snapshot_path(out, trainer.update_count), trainer.policy, trainer.counters())
+    if (out / "metrics.csv").exists() and trainer.update_count > 0:
+        from ipp3d.policy.curves import plot_training_curve
+
+        plot_training_curve(out / "metrics.csv", out / CURVE_FILE, title=out.name)
 
 
 def train(
@@ -463,7 +487,7 @@ def train(
         elif config.imitation.episodes > 0:
             history = trainer.warm_start()
             write_rows(out / "imitation.csv", list(history[0]), history)
-            trainer.save(ckpt)
+            _checkpoint(trainer, out)
         atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
         logger = RunLogger(out, config.tensorboard, trainer.update_count)
         try:
@@ -474,9 +498,9 @@ def train(
                 if on_update is not None:
                     on_update(trainer, row)
                 if time.monotonic() - last_save >= config.checkpoint_every_s:
-                    trainer.save(ckpt)
+                    _checkpoint(trainer, out)
                     last_save = time.monotonic()
-            trainer.save(ckpt)
+            _checkpoint(trainer, out)
         finally:
             logger.close()
     finally:
