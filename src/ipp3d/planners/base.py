@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ipp3d.config import Config
+from ipp3d.config import Config, require
 from ipp3d.errors import ConfigError
 from ipp3d.mission.mission import Mission
 from ipp3d.world.pose import Pose
@@ -27,6 +27,22 @@ Decision = int | Pose
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig(Config):
     """Options shared by all planners (subclasses add their own)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig(PlannerConfig):
+    """The compute budget of an anytime search planner, per decision."""
+
+    step_time: float = 0.5
+    """Seconds of search per decision; the search checks the clock every iteration."""
+    max_iterations: int = 0
+    """Search iterations per decision (0 = until ``step_time``). With a limit the search
+    is deterministic given the planner's generator, as long as the limit is reached
+    before ``step_time``."""
+
+    def __post_init__(self) -> None:
+        require(self.step_time > 0, "step_time must be > 0")
+        require(self.max_iterations >= 0, "max_iterations must be >= 0")
 
 
 class Planner(abc.ABC):

@@ -50,7 +50,7 @@ from ipp3d.belief.gp import IncrementalGP, embed_actions, matern
 from ipp3d.config import require
 from ipp3d.errors import ConfigError
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.planners.base import Decision, Planner, SearchConfig, register
 from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
 from ipp3d.world.pose import Pose
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
@@ -70,18 +70,17 @@ TURN_FRACTION = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
-class CmaesConfig(PlannerConfig):
-    """Search horizon, objective weights and the compute budget of each decision."""
+class CmaesConfig(SearchConfig):
+    """Search horizon, objective weights and the compute budget of each decision; an
+    iteration is one CMA-ES generation."""
 
+    step_time: float = 1.0
+    """Compute budget per decision in seconds."""
     horizon: int = 2
     """Waypoints per optimised sequence (only the first is executed). Two scored best on
     the benchmark worlds; longer sequences dilute the per-cost objective."""
     beta: float = 1.0
     """Weight of the posterior standard deviation in the UCB utility."""
-    step_time: float = 1.0
-    """Compute budget per decision in seconds."""
-    max_iterations: int = 0
-    """CMA-ES generations per decision (0 = until ``step_time`` runs out)."""
     popsize: int = 0
     """Population per generation (0 = cma's default ``4 + floor(3 ln(4 * horizon))``)."""
     sigma0: float = 1.0
@@ -98,10 +97,9 @@ class CmaesConfig(PlannerConfig):
     """Best graph nodes turned into candidate initial sequences (see ``_starts``)."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         require(self.horizon >= 1, "horizon must be >= 1")
         require(self.beta >= 0, "beta must be >= 0")
-        require(self.step_time > 0, "step_time must be > 0")
-        require(self.max_iterations >= 0, "max_iterations must be >= 0")
         require(self.popsize == 0 or self.popsize >= 2, "popsize must be 0 or >= 2")
         require(self.sigma0 > 0, "sigma0 must be > 0")
         require(self.position_std > 0, "position_std must be > 0")

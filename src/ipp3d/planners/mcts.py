@@ -40,7 +40,7 @@ import numpy as np
 
 from ipp3d.config import require
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.planners.base import Decision, Planner, SearchConfig, register
 from ipp3d.planners.rig_tree import DEFAULT_BETA, BranchGP, information_gain, known_clearance
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
 from ipp3d.world.voxels import FREE, UNKNOWN
@@ -120,15 +120,9 @@ def _sample_reachable(
 
 
 @dataclasses.dataclass(frozen=True)
-class MCTSConfig(PlannerConfig):
-    """UCT search settings (per decision)."""
+class MCTSConfig(SearchConfig):
+    """UCT search settings (per decision); an iteration is one simulation."""
 
-    step_time: float = 0.5
-    """Seconds of search per decision; the search checks the clock every iteration."""
-    max_iterations: int = 0
-    """Simulations per decision (0 = until ``step_time``). With a limit the search is
-    deterministic given the planner's generator, as long as the limit is reached before
-    ``step_time``."""
     horizon_budget: float = 0.5
     """Budget of a simulated path (capped by the remaining budget)."""
     exploration: float = 0.5
@@ -155,8 +149,7 @@ class MCTSConfig(PlannerConfig):
     """Tree capacity; the search stops when it is full."""
 
     def __post_init__(self) -> None:
-        require(self.step_time > 0, "step_time must be > 0")
-        require(self.max_iterations >= 0, "max_iterations must be >= 0")
+        super().__post_init__()
         require(self.horizon_budget > 0, "horizon_budget must be > 0")
         require(self.exploration >= 0, "exploration must be >= 0")
         require(self.widening > 0, "widening must be > 0")

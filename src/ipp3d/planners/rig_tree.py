@@ -46,7 +46,7 @@ import numpy as np
 from ipp3d.belief.gp import IncrementalGP, embed_actions
 from ipp3d.config import require
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.planners.base import Decision, Planner, SearchConfig, register
 from ipp3d.world.pose import Pose
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
 from ipp3d.world.voxels import FREE, UNKNOWN
@@ -390,15 +390,9 @@ class FreeSampler:
 
 # -- the planner ----------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
-class RIGTreeConfig(PlannerConfig):
-    """RIG-tree search settings (per decision)."""
+class RIGTreeConfig(SearchConfig):
+    """RIG-tree search settings (per decision); an iteration is one tree sample."""
 
-    step_time: float = 0.5
-    """Seconds of tree growth per decision; the search checks the clock every iteration."""
-    max_iterations: int = 0
-    """Sampling iterations per decision (0 = until ``step_time``). With a limit the search
-    is deterministic given the planner's generator, as long as the limit is reached
-    before ``step_time``."""
     horizon_budget: float = 0.5
     """Budget B of the tree: no branch costs more (nor more than the remaining budget)."""
     step_length: float = 0.2
@@ -431,8 +425,7 @@ class RIGTreeConfig(PlannerConfig):
     """Batches tried before the sampler gives up (no known-free space in the box)."""
 
     def __post_init__(self) -> None:
-        require(self.step_time > 0, "step_time must be > 0")
-        require(self.max_iterations >= 0, "max_iterations must be >= 0")
+        super().__post_init__()
         require(self.horizon_budget > 0, "horizon_budget must be > 0")
         require(self.step_length > 0, "step_length must be > 0")
         require(
