@@ -183,3 +183,15 @@ def test_train_config_is_validated() -> None:
     assert config.ppo == PPOConfig(entropy_coef=0.0)
     assert config.mission.reward.delta == pytest.approx(0.1)
     assert config.imitation.episodes > 0
+
+
+def test_training_curve_from_metrics(tmp_path: Path) -> None:
+    from ipp3d.policy.curves import plot_training_curve, read_metrics
+    from ipp3d.policy.ppo import METRIC_COLUMNS, write_rows
+
+    rows = [{k: float(i) for k in METRIC_COLUMNS} for i in range(1, 15)]
+    write_rows(tmp_path / "metrics.csv", list(METRIC_COLUMNS), rows)
+    assert read_metrics(tmp_path / "metrics.csv")["env_steps"].tolist() == list(range(1, 15))
+    plot_training_curve(tmp_path / "metrics.csv", tmp_path / "c.png", "run", mark_steps=7.0)
+    assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.png", "metrics.csv"]  # no temp files

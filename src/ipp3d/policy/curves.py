@@ -39,8 +39,14 @@ def _smooth(y: np.ndarray, width: int) -> np.ndarray:
     return np.concatenate([head, np.convolve(y, kernel, mode="valid")])
 
 
-def plot_training_curve(metrics_csv: Path, out_png: Path, title: str = "") -> None:
-    """Four panels against env interactions: % discovered, return, entropy, EV."""
+def plot_training_curve(
+    metrics_csv: Path, out_png: Path, title: str = "", mark_steps: float | None = None
+) -> None:
+    """Four panels against env interactions: % discovered, return, entropy, EV.
+
+    ``mark_steps``: draw a dashed line at this interaction count (e.g. the snapshot a
+    model card ships).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,6 +59,8 @@ def plot_training_curve(metrics_csv: Path, out_png: Path, title: str = "") -> No
         y = m[key]
         ax.plot(x, y, color="0.75", linewidth=0.8)
         ax.plot(x, _smooth(y, SMOOTH_UPDATES), color="C0", linewidth=1.8)
+        if mark_steps is not None:
+            ax.axvline(mark_steps / 1000.0, color="C3", linestyle="--", linewidth=1.0)
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
     for ax in axes[1]:

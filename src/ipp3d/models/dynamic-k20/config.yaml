@@ -2,7 +2,7 @@ seed: 0
 total_steps: 440000
 episodes_per_update: 12
 workers: 2
-torch_threads: 1
+torch_threads: 2
 checkpoint_every_s: 180.0
 tensorboard: true
 ppo:
