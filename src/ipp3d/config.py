@@ -166,3 +166,36 @@ def require(condition: bool, message: str) -> None:
     """Raise ConfigError(message) unless ``condition`` holds (for ``__post_init__``)."""
     if not condition:
         raise ConfigError(message)
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The attribute docstring of every dataclass field of ``cls`` (base classes included).
+
+    Fields are documented by a string literal right after their annotated assignment;
+    this reads them from the class source so that help texts and reference docs come
+    from the one place they are written.
+    """
+    import ast
+    import inspect
+    import itertools
+    import textwrap
+
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+        except (OSError, TypeError):  # no source (e.g. defined interactively)
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for stmt, nxt in itertools.pairwise(body):
+            if (
+                isinstance(stmt, ast.AnnAssign)
+                and isinstance(stmt.target, ast.Name)
+                and isinstance(nxt, ast.Expr)
+                and isinstance(nxt.value, ast.Constant)
+                and isinstance(nxt.value.value, str)
+            ):
+                docs[stmt.target.id] = " ".join(inspect.cleandoc(nxt.value.value).split())
+    return {f.name: docs.get(f.name, "") for f in dataclasses.fields(cls)}
