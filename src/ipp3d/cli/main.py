@@ -1,4 +1,4 @@
-"""The ``ipp3d`` command line: ``mission``, ``train``, ``benchmark``, ``world``, ``planners``.
+"""The ``ipp3d`` command line: mission, train, benchmark, report, world and planners.
 
 Errors caused by the user (bad arguments, files or config values) print one line,
 ``ipp3d: error: ...``, and exit with code 2; nothing is left half-written.
@@ -30,13 +30,21 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one sub-parser per command."""
-    from ipp3d.cli import benchmark_cmd, mission_cmd, planners_cmd, train_cmd, world_cmd
+    from ipp3d.cli import (
+        benchmark_cmd,
+        mission_cmd,
+        planners_cmd,
+        report_cmd,
+        train_cmd,
+        world_cmd,
+    )
 
     parser = _Parser(prog="ipp3d", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     mission_cmd.add_parser(sub)
     train_cmd.add_parser(sub)
     benchmark_cmd.add_parser(sub)
+    report_cmd.add_parser(sub)
     world_cmd.add_parser(sub)
     planners_cmd.add_parser(sub)
     return parser

@@ -1,0 +1,24 @@
+"""``ipp3d report``: one table and figure from several benchmark folders."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the command."""
+    p = sub.add_parser("report", help="combine benchmark folders into one table and figure")
+    p.add_argument("folders", nargs="+", type=Path, help="benchmark output folders")
+    p.add_argument("--out", type=Path, required=True, help="folder for the combined report")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check, merge, write."""
+    from ipp3d.evaluation.combine import combine
+
+    combine(args.folders, args.out)
+    print((args.out / "table.md").read_text(), end="")
+    print(f"results in {args.out}/ (summary.json, table.md, curves.csv, curves.png)")
+    return 0

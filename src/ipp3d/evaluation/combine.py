@@ -1,0 +1,115 @@
+"""One report from several benchmark folders run on the same protocol.
+
+Planners are often benchmarked separately (a slow search planner with fewer trials, a new
+planner added months later). :func:`combine` checks that the folders measured the same
+thing (scenario, budget, first world seed, mission config), refuses a planner that appears
+in more than one folder, and writes a single ``summary.json``, ``table.md`` (with worlds ×
+trials per planner, best first), ``curves.csv`` and ``curves.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ipp3d.errors import ConfigError
+from ipp3d.evaluation.benchmark import CURVE_STEP, MISSION_COLUMNS
+from ipp3d.evaluation.outputs import write_csv, write_json
+from ipp3d.evaluation.report import CURVE_COLUMNS, curves, plot_curves, summarise
+from ipp3d.world.scenario import atomic_write_text
+
+SHARED_FIELDS = ("scenario", "budget", "seed0", "config")
+"""Protocol fields that must agree between combined folders."""
+
+
+def read_folder(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    """A benchmark folder's protocol and complete mission rows (read only)."""
+    folder = Path(folder)
+    proto_path, rows_path = folder / "protocol.json", folder / "missions.csv"
+    if not proto_path.is_file() or not rows_path.is_file():
+        raise ConfigError(f"{folder}: not a benchmark folder (no protocol.json / missions.csv)")
+    try:
+        protocol = json.loads(proto_path.read_text())
+        dict(protocol["planners"])
+        missing = [k for k in SHARED_FIELDS if k not in protocol]
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        raise ConfigError(f"{proto_path}: corrupt protocol file") from None
+    if missing:
+        raise ConfigError(f"{proto_path}: corrupt protocol file (no {', '.join(missing)})")
+    with rows_path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header != list(MISSION_COLUMNS):
+            raise ConfigError(f"{rows_path}: not a missions.csv written by ipp3d benchmark")
+        rows = [dict(zip(header, r, strict=True)) for r in reader if len(r) == len(header)]
+    return protocol, rows
+
+
+def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
+    """Merge ``folders`` into one report under ``out``; returns the summary."""
+    if not folders:
+        raise ConfigError("give at least one benchmark folder")
+    read = [(Path(f), *read_folder(f)) for f in folders]
+    first_dir, first, _ = read[0]
+    owner: dict[str, Path] = {}
+    rows: list[dict[str, str]] = []
+    for folder, protocol, folder_rows in read:
+        diff = [k for k in SHARED_FIELDS if protocol[k] != first[k]]
+        if diff:
+            raise ConfigError(
+                f"{folder} and {first_dir} measured different protocols "
+                f"({', '.join(diff)} differ); only matching folders can be combined"
+            )
+        for name in protocol["planners"]:
+            if name in owner:
+                raise ConfigError(f"planner {name!r} is in both {owner[name]} and {folder}")
+            owner[name] = folder
+        rows += [r for r in folder_rows if r["planner"] in protocol["planners"]]
+    planners = tuple(owner)
+    summary = summarise(rows, planners)
+    for name, s in summary.items():
+        s["trials_per_world"] = s["missions"] // s["worlds"] if s["worlds"] else 0
+        s["folder"] = str(owner[name])
+    order = sorted(planners, key=lambda n: -(summary[n]["discovered_pct_mean"] or -math.inf))
+    summary = {n: summary[n] for n in order}
+    budget = float(first["budget"])
+    n = math.floor(budget / CURVE_STEP + 1e-9)
+    grid = np.arange(n + 1) * CURVE_STEP
+    if not math.isclose(grid[-1], budget):
+        grid = np.append(grid, budget)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "summary.json", summary)
+    atomic_write_text(out / "table.md", _table(summary, read, first))
+    curve_rows = curves(rows, tuple(order), grid)
+    write_csv(out / "curves.csv", CURVE_COLUMNS, curve_rows)
+    plot_curves(curve_rows, out / "curves.png", f"{first['scenario']}: budget {budget:g}")
+    return summary
+
+
+def _table(summary: dict[str, dict[str, Any]], read: list, first: dict[str, Any]) -> str:
+    options = {name: opts for _, p, _ in read for name, opts in p["planners"].items()}
+    lines = [
+        f"Scenario `{first['scenario']}`, budget {float(first['budget']):g}, worlds from seed "
+        f"{first['seed0']}; combined from {', '.join(f'`{f}`' for f, _, _ in read)}.",
+        "",
+        "| planner | worlds × trials | % discovered (mean ± std) | replanning ms/step |"
+        " collisions | errors |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for name, s in summary.items():
+        if s["missions"]:
+            pct = f"{s['discovered_pct_mean']:.2f} ± {s['discovered_pct_std']:.2f}"
+            ms = f"{s['replan_ms_mean']:.2f}"
+        else:
+            pct = ms = "–"
+        opts = options.get(name)
+        label = name + (" (" + ", ".join(f"{k}={v}" for k, v in opts.items()) + ")" if opts else "")
+        size = f"{s['worlds']} × {s['trials_per_world']}"
+        lines.append(f"| {label} | {size} | {pct} | {ms} | {s['collisions']} | {s['errors']} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,74 @@
+"""``ipp3d report``: merging benchmark folders of the same protocol, refusing the rest."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ipp3d.cli.main import main
+from ipp3d.errors import ConfigError
+from ipp3d.evaluation.benchmark import Protocol, run_benchmark
+from ipp3d.evaluation.combine import combine
+
+BUDGET = 0.8
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("combine")
+    runs = {
+        "a": Protocol(("random",), "random", worlds=2, trials=2, budget=BUDGET),
+        "b": Protocol(("greedy",), "random", worlds=2, trials=1, budget=BUDGET),
+        "other_budget": Protocol(("greedy",), "random", worlds=1, trials=1, budget=0.6),
+    }
+    for name, protocol in runs.items():
+        run_benchmark(protocol, root / name, workers=1, progress=False)
+    return {name: root / name for name in runs}
+
+
+def test_combined_report_has_every_planner(folders: dict[str, Path], tmp_path: Path) -> None:
+    summary = combine([folders["a"], folders["b"]], tmp_path / "out")
+    assert set(summary) == {"random", "greedy"}
+    assert summary["random"]["missions"] == 4
+    assert summary["random"]["trials_per_world"] == 2
+    assert summary["greedy"]["missions"] == 2
+    assert summary["greedy"]["trials_per_world"] == 1
+    means = [s["discovered_pct_mean"] for s in summary.values()]
+    assert means == sorted(means, reverse=True)  # best first
+    # the per-folder numbers are unchanged by combining
+    alone = json.loads((folders["a"] / "summary.json").read_text())["random"]
+    assert summary["random"]["discovered_pct_mean"] == alone["discovered_pct_mean"]
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "| random | 2 × 2 |" in table
+    assert "| greedy | 2 × 1 |" in table
+    assert (tmp_path / "out" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    curve_planners = {
+        line.split(",")[0] for line in (tmp_path / "out" / "curves.csv").read_text().split()[1:]
+    }
+    assert curve_planners == {"random", "greedy"}
+
+
+def test_different_protocols_are_refused(folders: dict[str, Path], tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"different protocols \(budget, config differ\)"):
+        combine([folders["a"], folders["other_budget"]], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_planner_in_two_folders_is_refused(folders: dict[str, Path], tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="planner 'random' is in both"):
+        combine([folders["a"], folders["a"]], tmp_path / "out")
+
+
+def test_bad_folders_are_clear_errors(
+    folders: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert "not a benchmark folder" in capsys.readouterr().err
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "protocol.json").write_text("{not json")
+    (broken / "missions.csv").write_text((folders["a"] / "missions.csv").read_text())
+    assert main(["report", str(broken), "--out", str(tmp_path / "out")]) == 2
+    assert "corrupt protocol file" in capsys.readouterr().err
