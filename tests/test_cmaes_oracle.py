@@ -109,6 +109,7 @@ def test_cmaes_respects_step_time(small_world: World, step_time: float) -> None:
     planner = make_planner("cmaes", {"step_time": step_time, "max_iterations": 0})
     planner.reset(mission, np.random.default_rng(3))
     assert isinstance(planner, CmaesPlanner)
+    planner.plan(mission)  # untimed: the first call may compile numba kernels (cold cache)
     generations = []
     while not planner.finished(mission):
         t0 = time.perf_counter()

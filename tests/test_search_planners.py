@@ -136,6 +136,7 @@ def test_step_time_is_respected(name: str, test_world: World, step_time: float) 
     mission = _advanced_mission(test_world, 8)
     planner = make_planner(name, {"step_time": step_time})
     planner.reset(mission, np.random.default_rng(0))
+    planner.plan(mission)  # untimed: the first call may compile numba kernels (cold cache)
     for _ in range(3):
         t0 = time.perf_counter()
         decision = planner.plan(mission)
