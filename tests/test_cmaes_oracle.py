@@ -236,3 +236,16 @@ def test_oracle_finds_more_than_random(test_world: World) -> None:
     best_random = max(r.mission.targets_found for r in random)
     assert oracle.mission.collisions == 0
     assert oracle.mission.targets_found > 1.5 * best_random
+
+
+def test_oracle_improve_time_bounds_the_improvement_rounds(small_world: World) -> None:
+    rounds = {}
+    for improve_time in (1e-6, 30.0):
+        mission = Mission(small_world, MissionConfig(budget=BUDGET), seed=1)
+        planner = make_planner("oracle", {"improve_time": improve_time})
+        planner.reset(mission, np.random.default_rng(1))
+        planner.plan(mission)
+        assert planner.tour  # the first greedy tour is always planned
+        rounds[improve_time] = planner.last_rounds
+    assert rounds[1e-6] == 0
+    assert rounds[30.0] >= 1

@@ -21,7 +21,7 @@ fruit) and plans the whole mission once, on its first decision:
 4. **Tour.** Greedy insertion picks the view with the best new coverage per extra tour
    cost until the budget is spent; the tour is then re-ordered by a TSP heuristic (the
    shorter of 2-opt on the insertion order and nearest neighbour + 2-opt) and the freed
-   budget is filled again, for ``improve_rounds`` rounds.
+   budget is filled again, for ``improve_rounds`` rounds or until ``improve_time`` is spent.
 
 Decisions are the tour's poses, flown with :meth:`~ipp3d.mission.Mission.fly_to`
 (intermediate routing waypoints carry the next view's yaw, so the turn is paid once per
@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import time
 from typing import Literal
 
 import numba
@@ -84,6 +85,11 @@ class OracleConfig(PlannerConfig):
     """Insertion costs are floored at this value when dividing gain by cost."""
     improve_rounds: int = 4
     """Rounds of (re-order the tour, then fill the freed budget)."""
+    improve_time: float = 10.0
+    """Seconds the tour-improvement rounds of the one planning decision (the first) may
+    take, counted from its start. The views, their visibility, the routing and the first
+    greedy tour are always computed (≈ 1 s on the test worlds), so this bounds the search,
+    not the whole decision; later decisions replay the plan."""
 
     def __post_init__(self) -> None:
         require(len(self.standoffs) >= 1, "standoffs must not be empty")
@@ -96,6 +102,7 @@ class OracleConfig(PlannerConfig):
         require(self.roadmap_neighbours >= 1, "roadmap_neighbours must be >= 1")
         require(self.min_cost > 0, "min_cost must be > 0")
         require(self.improve_rounds >= 0, "improve_rounds must be >= 0")
+        require(self.improve_time > 0, "improve_time must be > 0")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -128,6 +135,8 @@ class OraclePlanner(Planner):
         """The selected view poses in flight order."""
         self._next = 0
         self._planned = False
+        self.last_rounds = 0
+        """Improvement rounds of the last plan (diagnostics)."""
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
@@ -158,6 +167,7 @@ class OraclePlanner(Planner):
     # -- planning ------------------------------------------------------------------------
     def build_plan(self, mission: Mission) -> list[Pose]:
         """The full waypoint list from the mission's current pose (see the module doc)."""
+        deadline = time.perf_counter() + self.config.improve_time
         world = mission.world
         scenario = world.scenario
         start = mission.pose
@@ -173,7 +183,7 @@ class OraclePlanner(Planner):
         yaw_cost = mission.config.graph.yaw_cost
         turn = _yaw_differs(nodes[:, 3][:, None], nodes[:, 3][None, :])
         cost = dist + yaw_cost * turn
-        tour = self._select(cost, vis, weights, mission.remaining_budget)
+        tour = self._select(cost, vis, weights, mission.remaining_budget, deadline)
         self.tour = [Pose.from_array(nodes[i]) for i in tour[1:]]
         return self._expand(tour, nodes, clear, pred)
 
@@ -287,7 +297,12 @@ class OraclePlanner(Planner):
         return dist, pred
 
     def _select(
-        self, cost: np.ndarray, vis: sparse.csr_matrix, weights: np.ndarray, budget: float
+        self,
+        cost: np.ndarray,
+        vis: sparse.csr_matrix,
+        weights: np.ndarray,
+        budget: float,
+        deadline: float,
     ) -> list[int]:
         """Greedy coverage-per-cost insertion, alternating with TSP re-ordering."""
         cfg = self.config
@@ -296,7 +311,11 @@ class OraclePlanner(Planner):
         covered = np.zeros(weights.shape[0], dtype=np.bool_)
         vis_bool = vis.astype(np.bool_)
         tour = self._fill(tour, cost, vis, vis_bool, weights, covered, limit)
+        self.last_rounds = 0
         for _ in range(cfg.improve_rounds):
+            if time.perf_counter() >= deadline:
+                break
+            self.last_rounds += 1
             best = _two_opt(tour, cost)
             nearest = _two_opt(_nearest_neighbour(tour, cost), cost)
             if _tour_cost(nearest, cost) < _tour_cost(best, cost):
