@@ -146,9 +146,14 @@ class Protocol:
 
     def curve_grid(self) -> np.ndarray:
         """Budget values at which discovery curves are sampled."""
-        n = math.floor(self.budget / CURVE_STEP + 1e-9)
-        grid = np.arange(n + 1) * CURVE_STEP
-        return grid if math.isclose(grid[-1], self.budget) else np.append(grid, self.budget)
+        return curve_grid(self.budget)
+
+
+def curve_grid(budget: float) -> np.ndarray:
+    """Budget values at which discovery curves are sampled: every CURVE_STEP, and the end."""
+    n = math.floor(budget / CURVE_STEP + 1e-9)
+    grid = np.arange(n + 1) * CURVE_STEP
+    return grid if math.isclose(grid[-1], budget) else np.append(grid, budget)
 
 
 # -- one mission (runs in a worker) -------------------------------------------------------

@@ -15,12 +15,17 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import CURVE_STEP, MISSION_COLUMNS
+from ipp3d.evaluation.benchmark import MISSION_COLUMNS, curve_grid
 from ipp3d.evaluation.outputs import write_csv, write_json
-from ipp3d.evaluation.report import CURVE_COLUMNS, curves, plot_curves, summarise
+from ipp3d.evaluation.report import (
+    CURVE_COLUMNS,
+    curves,
+    planner_label,
+    plot_curves,
+    summarise,
+    table_row,
+)
 from ipp3d.world.scenario import atomic_write_text
 
 SHARED_FIELDS = ("scenario", "budget", "seed0", "config")
@@ -78,10 +83,7 @@ def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
     order = sorted(planners, key=lambda n: -(summary[n]["discovered_pct_mean"] or -math.inf))
     summary = {n: summary[n] for n in order}
     budget = float(first["budget"])
-    n = math.floor(budget / CURVE_STEP + 1e-9)
-    grid = np.arange(n + 1) * CURVE_STEP
-    if not math.isclose(grid[-1], budget):
-        grid = np.append(grid, budget)
+    grid = curve_grid(budget)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "summary.json", summary)
@@ -103,13 +105,6 @@ def _table(summary: dict[str, dict[str, Any]], read: list, first: dict[str, Any]
         "|---|---:|---:|---:|---:|---:|",
     ]
     for name, s in summary.items():
-        if s["missions"]:
-            pct = f"{s['discovered_pct_mean']:.2f} ± {s['discovered_pct_std']:.2f}"
-            ms = f"{s['replan_ms_mean']:.2f}"
-        else:
-            pct = ms = "–"
-        opts = options.get(name)
-        label = name + (" (" + ", ".join(f"{k}={v}" for k, v in opts.items()) + ")" if opts else "")
         size = f"{s['worlds']} × {s['trials_per_world']}"
-        lines.append(f"| {label} | {size} | {pct} | {ms} | {s['collisions']} | {s['errors']} |")
+        lines.append(table_row(planner_label(name, options.get(name)), size, s))
     return "\n".join(lines) + "\n"

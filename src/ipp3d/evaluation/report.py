@@ -78,17 +78,26 @@ def markdown_table(summary: dict[str, dict[str, Any]], protocol: Protocol) -> st
         "|---|---:|---:|---:|---:|---:|",
     ]
     for name, s in summary.items():
-        if s["missions"]:
-            pct = f"{s['discovered_pct_mean']:.2f} ± {s['discovered_pct_std']:.2f}"
-            ms = f"{s['replan_ms_mean']:.2f}"
-        else:
-            pct = ms = "–"
-        opts = protocol.planner_options.get(name)
-        label = name + (" (" + ", ".join(f"{k}={v}" for k, v in opts.items()) + ")" if opts else "")
-        lines.append(
-            f"| {label} | {s['missions']} | {pct} | {ms} | {s['collisions']} | {s['errors']} |"
-        )
+        label = planner_label(name, protocol.planner_options.get(name))
+        lines.append(table_row(label, str(s["missions"]), s))
     return "\n".join(lines) + "\n"
+
+
+def planner_label(name: str, options: dict[str, Any] | None) -> str:
+    """``name`` with its non-default options, e.g. ``mcts (step_time=0.1)``."""
+    if not options:
+        return name
+    return name + " (" + ", ".join(f"{k}={v}" for k, v in options.items()) + ")"
+
+
+def table_row(label: str, size: str, s: dict[str, Any]) -> str:
+    """One Markdown table row: label, size, % discovered, ms/step, collisions, errors."""
+    if s["missions"]:
+        pct = f"{s['discovered_pct_mean']:.2f} ± {s['discovered_pct_std']:.2f}"
+        ms = f"{s['replan_ms_mean']:.2f}"
+    else:
+        pct = ms = "–"
+    return f"| {label} | {size} | {pct} | {ms} | {s['collisions']} | {s['errors']} |"
 
 
 def plot_curves(curve_rows: list[dict[str, Any]], path: Path, title: str) -> None:
