@@ -186,11 +186,12 @@ def test_train_config_is_validated() -> None:
 
 
 def test_training_curve_from_metrics(tmp_path: Path) -> None:
+    from ipp3d.evaluation.outputs import write_csv
     from ipp3d.policy.curves import plot_training_curve, read_metrics
-    from ipp3d.policy.ppo import METRIC_COLUMNS, write_rows
+    from ipp3d.policy.ppo import METRIC_COLUMNS
 
     rows = [{k: float(i) for k in METRIC_COLUMNS} for i in range(1, 15)]
-    write_rows(tmp_path / "metrics.csv", list(METRIC_COLUMNS), rows)
+    write_csv(tmp_path / "metrics.csv", METRIC_COLUMNS, rows)
     assert read_metrics(tmp_path / "metrics.csv")["env_steps"].tolist() == list(range(1, 15))
     plot_training_curve(tmp_path / "metrics.csv", tmp_path / "c.png", "run", mark_steps=7.0)
     assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"

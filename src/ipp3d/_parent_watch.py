@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 PARENT_POLL_S = 1.0
 """Seconds between checks of the parent process."""
@@ -24,7 +25,7 @@ def exit_with_parent(poll_s: float = PARENT_POLL_S) -> None:
 
     def watch() -> None:
         while True:
-            threading.Event().wait(poll_s)
+            time.sleep(poll_s)
             if os.getppid() != parent:
                 os._exit(_EXIT_CODE)
 

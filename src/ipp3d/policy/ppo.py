@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,6 +26,7 @@ import yaml
 
 from ipp3d.config import Config, require
 from ipp3d.errors import CheckpointError
+from ipp3d.evaluation.outputs import write_csv
 from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import (
     POLICY_FILE,
@@ -400,15 +400,6 @@ class Trainer:
         self.backend.close()
 
 
-def write_rows(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> None:
-    """A small CSV file of ``rows``, written atomically."""
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(Path(path), buf.getvalue())
-
-
 class RunLogger:
     """``metrics.csv`` (kept in step with the checkpoint on resume) and TensorBoard."""
 
@@ -418,7 +409,7 @@ class RunLogger:
         if resume_update and self.path.is_file():
             with self.path.open(newline="") as fh:
                 rows = [r for r in csv.DictReader(fh) if int(r["update"]) <= resume_update]
-        write_rows(self.path, list(METRIC_COLUMNS), rows)  # a resumed run drops later rows
+        write_csv(self.path, METRIC_COLUMNS, rows)  # a resumed run drops later rows
         self.writer: Any = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -486,7 +477,7 @@ def train(
             trainer.resume(ckpt)
         elif config.imitation.episodes > 0:
             history = trainer.warm_start()
-            write_rows(out / "imitation.csv", list(history[0]), history)
+            write_csv(out / "imitation.csv", list(history[0]), history)
             _checkpoint(trainer, out)
         atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
         logger = RunLogger(out, config.tensorboard, trainer.update_count)
