@@ -186,7 +186,7 @@ def test_train_config_is_validated() -> None:
 
 
 def test_training_curve_from_metrics(tmp_path: Path) -> None:
-    from ipp3d.evaluation.outputs import write_csv
+    from ipp3d.io import write_csv
     from ipp3d.policy.curves import plot_training_curve, read_metrics
     from ipp3d.policy.ppo import METRIC_COLUMNS
 

@@ -32,9 +32,9 @@ import numpy as np
 
 from ipp3d._parent_watch import exit_with_parent
 from ipp3d.errors import ConfigError
+from ipp3d.io import atomic_write_text
 from ipp3d.mission.config import MissionConfig
 from ipp3d.planners.base import make_planner, planner_class
-from ipp3d.world.scenario import atomic_write_text
 
 DEFAULT_SEED0 = 1000
 """First test-world seed: training never uses seeds from here on."""

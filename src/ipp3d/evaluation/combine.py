@@ -17,7 +17,6 @@ from typing import Any
 
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.benchmark import MISSION_COLUMNS, curve_grid
-from ipp3d.evaluation.outputs import write_csv, write_json
 from ipp3d.evaluation.report import (
     CURVE_COLUMNS,
     curves,
@@ -26,7 +25,7 @@ from ipp3d.evaluation.report import (
     summarise,
     table_row,
 )
-from ipp3d.world.scenario import atomic_write_text
+from ipp3d.io import atomic_write_text, write_csv, write_json
 
 SHARED_FIELDS = ("scenario", "budget", "seed0", "config")
 """Protocol fields that must agree between combined folders."""

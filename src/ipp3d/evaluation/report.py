@@ -8,8 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ipp3d.evaluation.outputs import write_csv, write_json
-from ipp3d.world.scenario import atomic_write_bytes, atomic_write_text
+from ipp3d.io import atomic_write_bytes, atomic_write_text, write_csv, write_json
 
 if TYPE_CHECKING:
     from ipp3d.evaluation.benchmark import Protocol

@@ -25,8 +25,8 @@ from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
 from ipp3d.errors import CheckpointError, ConfigError
+from ipp3d.io import atomic_write_bytes
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig
-from ipp3d.world.scenario import atomic_write_bytes
 
 FORMAT_VERSION = 1
 """Bumped when the checkpoint layout changes incompatibly."""

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ipp3d.world.scenario import atomic_write_bytes
+from ipp3d.io import atomic_write_bytes
 
 SMOOTH_UPDATES = 10
 """Width of the moving average drawn over the per-update values."""

@@ -26,7 +26,7 @@ import yaml
 
 from ipp3d.config import Config, require
 from ipp3d.errors import CheckpointError
-from ipp3d.evaluation.outputs import write_csv
+from ipp3d.io import atomic_write_text, write_csv
 from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import (
     POLICY_FILE,
@@ -42,7 +42,6 @@ from ipp3d.policy.imitation import ImitationConfig, warm_start
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
 from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory, Trajectory
 from ipp3d.policy.workers import Backend, EnvFactory, make_backend, to_numpy_weights
-from ipp3d.world.scenario import atomic_write_text
 
 METRIC_COLUMNS = (
     "update",

@@ -26,7 +26,7 @@ from matplotlib.transforms import offset_copy
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from PIL import Image
 
-from ipp3d.world.scenario import atomic_write_bytes
+from ipp3d.io import atomic_write_bytes
 
 if TYPE_CHECKING:
     from mpl_toolkits.mplot3d.axes3d import Axes3D
