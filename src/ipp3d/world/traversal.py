@@ -85,6 +85,32 @@ def segment_blocked(
 
 
 @numba.njit(cache=True, nogil=True)
+def voxel_clearance(
+    labels: np.ndarray, i: int, j: int, l: int, free: int, unknown: int, cap: int
+) -> int:
+    """Chebyshev distance from voxel ``(i, j, l)`` to the nearest known obstacle, capped.
+
+    A known obstacle is a voxel that is neither ``free`` nor ``unknown``. Returns ``cap``
+    when no known obstacle lies within ``cap - 1`` voxels (voxels outside the grid are
+    clear), 0 when the voxel itself is an obstacle.
+    """
+    res = labels.shape[0]
+    best = cap
+    reach = cap - 1
+    for a in range(max(i - reach, 0), min(i + reach + 1, res)):
+        da = abs(a - i)
+        for b in range(max(j - reach, 0), min(j + reach + 1, res)):
+            db = max(da, abs(b - j))
+            for c in range(max(l - reach, 0), min(l + reach + 1, res)):
+                d = max(db, abs(c - l))
+                if d < best:
+                    v = labels[a, b, c]
+                    if v != free and v != unknown:
+                        best = d
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
 def segment_clear_with_margin(
     labels: np.ndarray,
     p0: np.ndarray,
@@ -94,27 +120,30 @@ def segment_clear_with_margin(
     margin: int,
     buf: np.ndarray,
 ) -> bool:
-    """Whether ``p0 -> p1`` crosses only ``free`` voxels with no obstacle within ``margin``.
+    """Whether ``p0 -> p1`` crosses only ``free`` voxels and keeps its clearance.
 
-    Every crossed voxel must be known free; every voxel within ``margin`` voxels
-    (Chebyshev distance) of a crossed voxel must be free or unknown, i.e. not a known
-    obstacle. The start voxel is exempt from the margin: a robot that learns of an
-    obstacle right next to it must still be able to move away. Voxels outside the grid
-    count as clear for the margin.
+    Every crossed voxel must be known free. The clearance of a voxel is its Chebyshev
+    distance to the nearest known obstacle, counted up to ``margin + 1`` ("clear"). From a
+    start voxel that is clear, every crossed voxel must be clear: no known obstacle within
+    ``margin`` voxels. From a start voxel closer than that to an obstacle (the robot has
+    just discovered a tree next to it), the clearance along the segment must never
+    decrease: the robot may slide along or move away from the obstacle, never towards it,
+    so it can always leave a narrow gap between two trees instead of being trapped.
+    Voxels outside the grid count as clear.
     """
     res = labels.shape[0]
     n = traverse_segment(p0, p1, res, buf)
+    cap = margin + 1
+    required = 0
     for k in range(n):
         i, j, l = buf[k, 0], buf[k, 1], buf[k, 2]
         if labels[i, j, l] != free:
             return False
-        if margin > 0 and k > 0:
-            for a in range(max(i - margin, 0), min(i + margin + 1, res)):
-                for b in range(max(j - margin, 0), min(j + margin + 1, res)):
-                    for c in range(max(l - margin, 0), min(l + margin + 1, res)):
-                        v = labels[a, b, c]
-                        if v != free and v != unknown:
-                            return False
+        if margin > 0:
+            clearance = voxel_clearance(labels, i, j, l, free, unknown, cap)
+            if clearance < required:
+                return False
+            required = clearance
     return True
 
 
