@@ -304,3 +304,20 @@ def test_graph_config_types():
         GraphConfig.from_dict({"yaws": [0.0, "north"]})
     assert GraphConfig.from_dict({"yaws": [0, 3]}).yaws == (0.0, 3.0)
     assert GraphConfig().n_nodes == 84
+
+
+def test_a_robot_in_a_gap_between_two_trees_is_never_trapped():
+    # The robot flew into a two-voxel gap and has just seen the trees on both sides: every
+    # voxel of the gap lies within the one-voxel margin of a tree. It must still be able
+    # to leave along the gap (the clearance never decreases), so the graph is not empty.
+    belief = _belief()
+    belief[21:24, 20:31, :] = OCCUPIED  # tree west of the gap (x voxels 21-23)
+    belief[26:29, 20:31, :] = OCCUPIED  # tree east of the gap (x voxels 26-28)
+    pose = Pose(0.51, 0.51, 0.51, 0.0)  # voxel (25, 25, 25), next to the east tree
+    for seed in range(5):
+        graph, cfg = _build(belief, pose, seed=seed)
+        assert graph.n_positions > 5
+        sampled = _check_positions(graph, belief, pose, cfg)
+        idx = voxel_index(sampled, RES)
+        # it leaves through the open ends of the gap (or above/below: the trees span z)
+        assert np.all((idx[:, 1] < 20) | (idx[:, 1] > 30) | ((idx[:, 0] >= 24) & (idx[:, 0] <= 25)))

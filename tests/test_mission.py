@@ -156,3 +156,27 @@ def test_no_occlusion_sees_at_least_as_much(test_world: World) -> None:
     for p in poses:
         see_through._sense([p])
     assert see_through.targets_found >= occl.mission.targets_found
+
+
+def test_a_tree_discovered_one_voxel_away_does_not_trap_the_robot() -> None:
+    # Start in a one-voxel gap between two trees' faces (x voxels 24 and 26 are tree):
+    # the initial scan reveals both, and every neighbour voxel is within the margin.
+    scenario = Scenario.from_dict(
+        {
+            "resolution": 50,
+            "expected_targets": 10,
+            "start": [0.51, 0.51, 0.3, 0.0],  # voxel (25, 25, 15)
+            "obstacles": [
+                {"min": [0.44, 0.4, 0.0], "max": [0.5, 0.6, 0.9]},  # x voxels 22-24
+                {"min": [0.52, 0.4, 0.0], "max": [0.58, 0.6, 0.9]},  # x voxels 26-28
+            ],
+            "targets": [[0.51, 0.2, 0.3]],
+        }
+    )
+    world = World(scenario)
+    m = Mission(world, MissionConfig(budget=3.0), seed=0)
+    assert m.graph.n_positions > 1
+    result = run_mission(world, make_planner("greedy"), MissionConfig(budget=3.0), seed=0)
+    moved = {(round(p.x, 6), round(p.y, 6), round(p.z, 6)) for p in result.mission.path}
+    assert len(moved) > 3
+    assert result.mission.collisions == 0

@@ -269,12 +269,39 @@ def test_margin_at_the_grid_boundary():
     assert _clear(labels, (0.05, 0.05, 0.05), (0.95, 0.05, 0.05), margin=2)
 
 
-def test_margin_start_voxel_is_exempt_so_the_robot_can_back_off():
+def test_margin_from_a_voxel_next_to_an_obstacle_the_robot_can_back_off():
     labels = _grid(10)
     labels[0, 6, 5] = OCCUPIED  # discovered right next to the robot's voxel (0, 5, 5)
     away = (0.05, 0.25, 0.55)  # straight away from it, along -y
     assert _clear(labels, A, away, margin=1)
-    # moving along the obstacle keeps the next voxel inside its margin: refused
-    assert not _clear(labels, A, (0.15, 0.55, 0.55), margin=1)
-    # the exemption is for the start voxel only
+    # sliding along the obstacle keeps the start's clearance (1): allowed, so a robot in
+    # a gap between two trees can leave it
+    assert _clear(labels, A, (0.15, 0.55, 0.55), margin=1)
+    # from a clear voxel, the margin applies in full: no coming back next to it
     assert not _clear(labels, away, A, margin=1)
+
+
+def test_margin_clearance_may_not_decrease_from_a_close_start():
+    labels = _grid(12)
+    labels[5, 7, 5] = OCCUPIED  # two voxels (+y) from the robot's voxel (5, 5, 5)
+    start = (0.45, 0.45, 0.45)
+    # margin 2: the start is inside the margin (clearance 2 < 3)
+    assert _clear(labels, start, (0.45, 0.05, 0.45), margin=2)  # away: clearance grows
+    assert _clear(labels, start, (0.95, 0.45, 0.45), margin=2)  # along: 2, then 3
+    assert not _clear(labels, start, (0.45, 0.55, 0.45), margin=2)  # towards: down to 1
+    # once clear, the segment must stay clear: away, then back alongside the obstacle
+    assert not _clear(labels, (0.45, 0.15, 0.45), (0.65, 0.55, 0.45), margin=2)
+
+
+def test_voxel_clearance_is_the_capped_chebyshev_distance():
+    from ipp3d.world.traversal import voxel_clearance
+
+    labels = _grid(10)
+    labels[2, 3, 4] = OCCUPIED
+    labels[7, 7, 7] = TARGET
+    obstacles = np.argwhere(np.isin(labels, (OCCUPIED, TARGET)))
+    for cap in (1, 2, 3, 4):
+        for idx in np.ndindex(labels.shape):
+            dist = int(np.abs(obstacles - np.array(idx)).max(axis=1).min())
+            want = min(dist, cap)
+            assert voxel_clearance(labels, *idx, FREE, UNKNOWN, cap) == want, (idx, cap)
