@@ -2,21 +2,34 @@
 
 Each component owns a frozen dataclass deriving from :class:`Config`. ``from_dict`` is
 strict: unknown keys and values of the wrong type raise :class:`ConfigError` naming the
-field, and each dataclass validates its ranges in ``__post_init__``. Overrides use the
-CLI form ``section.field=value`` where the value is parsed as YAML.
+field, and each dataclass validates its ranges in ``__post_init__``. Every float value of
+every config (tuples of floats included) must be finite, however the config is built:
+the base class checks it before a subclass's own ``__post_init__`` runs. A field whose
+metadata sets :data:`ALLOW_INF` may be +-inf (never NaN). Overrides use the CLI form
+``section.field=value`` where the value is parsed as YAML.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import types
 import typing
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, Self
 
 import yaml
 
-from ipp3d.errors import ConfigError
+from ipp3d.errors import ConfigError, Ipp3dError
+
+ALLOW_INF = "allow_inf"
+"""Field metadata key: ``dataclasses.field(default=..., metadata={ALLOW_INF: True})`` lets
+that float field (or its tuple elements) be +inf or -inf; NaN is refused everywhere."""
+
+_CHECKS_FINITE = "_ipp3d_checks_finite"
+"""Marks a ``__post_init__`` that already runs :func:`check_finite` first."""
 
 
 def _type_name(tp: Any) -> str:
@@ -62,7 +75,10 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise ConfigError(f"{where}: must be a finite number, got a huge integer") from None
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
@@ -82,9 +98,86 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
 
 
+def _float_leaves(value: Any, where: str) -> Iterator[tuple[str, float]]:
+    """Every float in ``value`` (itself or inside nested tuples/lists) with its position."""
+    if isinstance(value, float):
+        yield where, value
+    elif isinstance(value, tuple | list):
+        for i, item in enumerate(value):
+            yield from _float_leaves(item, f"{where}[{i}]")
+
+
+def check_finite(config: Config) -> None:
+    """Refuse NaN and +-inf in any float field of ``config`` (ConfigError naming it).
+
+    A non-finite hyperparameter never means anything useful (an infinite step time never
+    ends a search, an infinite length scale makes the kernel constant), so this runs for
+    every config; fields marked with :data:`ALLOW_INF` may be infinite but not NaN.
+    """
+    for f in dataclasses.fields(config):
+        allow_inf = bool(f.metadata.get(ALLOW_INF, False))
+        for where, value in _float_leaves(getattr(config, f.name), f.name):
+            if math.isnan(value) or not (allow_inf or math.isfinite(value)):
+                expected = "a number or +-inf" if allow_inf else "a finite number"
+                raise ConfigError(f"{where}: must be {expected}, got {value}")
+
+
+def _checked_post_init(post_init: Callable[[Any], None]) -> Callable[[Any], None]:
+    """Wrap a subclass's ``__post_init__`` so that :func:`check_finite` runs first."""
+
+    @functools.wraps(post_init)
+    def wrapper(self: Any) -> None:
+        check_finite(self)
+        post_init(self)
+
+    setattr(wrapper, _CHECKS_FINITE, True)
+    return wrapper
+
+
+def _parse_yaml(text: str) -> Any:
+    """``yaml.safe_load`` whose non-YAML failures become ConfigError (YAMLError passes).
+
+    PyYAML lets two errors of a hostile document escape as other types: an integer with
+    more digits than Python converts (ValueError) and very deep nesting (RecursionError).
+    """
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise
+    except RecursionError:
+        raise ConfigError("nested too deeply") from None
+    except ValueError:
+        raise ConfigError("a number with too many digits") from None
+
+
+def read_utf8(path: Path, error: type[Ipp3dError], what: str) -> str:
+    """The text of the file ``path`` decoded as UTF-8 (a leading byte-order mark dropped).
+
+    An unreadable file or bytes that are not UTF-8 raise ``error`` with a one-line
+    message naming ``path``; ``what`` names the file's role (e.g. ``config file``).
+    """
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+
 @dataclasses.dataclass(frozen=True)
 class Config:
     """Base class: strict construction from mappings, YAML files and overrides."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Make the subclass's own ``__post_init__`` (if any) check finiteness first."""
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("__post_init__")
+        if own is not None and not getattr(own, _CHECKS_FINITE, False):
+            cls.__post_init__ = _checked_post_init(own)  # type: ignore[method-assign]
+
+    def __post_init__(self) -> None:
+        """Validate what every config shares: all float values are finite."""
+        check_finite(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], prefix: str = "") -> Self:
@@ -108,12 +201,13 @@ class Config:
     def from_yaml(cls, path: str | Path) -> Self:
         """Load from a YAML file (a mapping of this config's fields)."""
         path = Path(path)
+        text = read_utf8(path, ConfigError, "config file")
         try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
+            data = _parse_yaml(text)
         except yaml.YAMLError as exc:
             raise ConfigError(f"{path}: not valid YAML ({yaml_error_line(exc)})") from None
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: not valid YAML ({exc})") from None
         return cls.from_dict(data or {})
 
     def to_dict(self) -> dict[str, Any]:
@@ -129,16 +223,22 @@ class Config:
         return {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     def with_overrides(self, overrides: list[str] | tuple[str, ...]) -> Self:
-        """Apply ``a.b=value`` overrides (value parsed as YAML) and re-validate."""
+        """Apply ``a.b=value`` overrides (value parsed as YAML) and re-validate.
+
+        A value that is not valid YAML (``key=[1``) is kept as the plain string, which the
+        field's type check then accepts (string fields) or refuses with a ConfigError.
+        """
         data = self.to_dict()
         for item in overrides:
             key, sep, raw = item.partition("=")
             if not sep or not key:
                 raise ConfigError(f"override {item!r}: expected the form key.sub=value")
             try:
-                value = yaml.safe_load(raw)
+                value = _parse_yaml(raw)
             except yaml.YAMLError:
                 value = raw
+            except ConfigError as exc:
+                raise ConfigError(f"{key}: cannot parse the override value ({exc})") from None
             node = data
             parts = key.split(".")
             for part in parts[:-1]:

@@ -27,6 +27,13 @@ from ipp3d.config import Config, require
 
 _NUS = (0.5, 1.5, 2.5)
 
+MAX_INITIAL_CAPACITY = 4096
+"""Largest preallocation of training points. The Cholesky factor holds capacity^2
+float64 values (128 MiB at 4096, and every planner's GP copy preallocates as much),
+while a default mission makes a few hundred observations (the initial scan, one per
+``obs_interval`` of flight and one per step); the factor grows by doubling past the
+preallocation anyway, so a larger one only costs memory (10^9 asked for 37 GiB)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class GPConfig(Config):
@@ -43,7 +50,7 @@ class GPConfig(Config):
     yaw_scale: float = 1.0 / math.sqrt(2.0)
     """Radius of the (cos, sin) yaw embedding; 1/sqrt(2) puts quarter turns 1 apart."""
     initial_capacity: int = 256
-    """Preallocated number of training points (the factor grows by doubling)."""
+    """Preallocated number of training points, at most 4096 (the factor grows by doubling)."""
 
     def __post_init__(self) -> None:
         require(self.length_scale > 0, "length_scale must be > 0")
@@ -52,6 +59,10 @@ class GPConfig(Config):
         require(self.noise_var > 0, "noise_var must be > 0")
         require(self.yaw_scale > 0, "yaw_scale must be > 0")
         require(self.initial_capacity >= 1, "initial_capacity must be >= 1")
+        require(
+            self.initial_capacity <= MAX_INITIAL_CAPACITY,
+            f"initial_capacity must be <= {MAX_INITIAL_CAPACITY}, got {self.initial_capacity}",
+        )
 
 
 def embed_actions(actions: np.ndarray, yaw_scale: float) -> np.ndarray:

@@ -30,13 +30,22 @@ from ipp3d.world.voxels import FREE, UNKNOWN
 DEFAULT_YAWS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
 """The yaw set D of the paper."""
 
+MAX_NODES = 4096
+"""Largest padded node count L = (K + 1) |D|. Every step builds L-row arrays, predicts
+the GP at all L nodes, the policy attends over all pairs of nodes and the full edge-cost
+matrix has L^2 entries (128 MiB at 4096); the paper uses L = 84."""
+
+MAX_SAMPLE_BATCH = 65536
+"""Largest vectorised sampling batch: a batch allocates a few ``sample_batch x 3``
+arrays (1.5 MiB each at the cap); bigger batches buy no speed."""
+
 
 @dataclasses.dataclass(frozen=True)
 class GraphConfig(Config):
     """Dynamic-graph construction parameters."""
 
     k: int = 20
-    """Number of sampled candidate positions K."""
+    """Number of sampled candidate positions K; (K + 1) |D| nodes must be at most 4096."""
     radius_min: float = 0.1
     """Inner radius of the sampling annulus."""
     radius_max: float = 0.3
@@ -50,7 +59,7 @@ class GraphConfig(Config):
     max_sample_tries: int = 400
     """Sample budget per step; fewer found positions leave padded nodes."""
     sample_batch: int = 40
-    """Positions drawn per vectorised batch while sampling."""
+    """Positions drawn per vectorised batch while sampling (at most 65536)."""
 
     def __post_init__(self) -> None:
         require(self.k >= 1, "k must be >= 1")
@@ -59,6 +68,10 @@ class GraphConfig(Config):
             "radius_min must satisfy 0 <= radius_min < radius_max",
         )
         require(len(self.yaws) >= 1, "yaws must not be empty")
+        require(
+            self.n_nodes <= MAX_NODES,
+            f"k: (k + 1) * len(yaws) = {self.n_nodes} graph nodes, at most {MAX_NODES} allowed",
+        )
         require(all(0 <= y < 2 * math.pi for y in self.yaws), "yaws must lie in [0, 2*pi) radians")
         require(
             all(not same_yaw(a, b) for i, a in enumerate(self.yaws) for b in self.yaws[i + 1 :]),
@@ -68,6 +81,10 @@ class GraphConfig(Config):
         require(self.margin_voxels >= 0, "margin_voxels must be >= 0")
         require(self.max_sample_tries >= self.k, "max_sample_tries must be >= k")
         require(self.sample_batch >= 1, "sample_batch must be >= 1")
+        require(
+            self.sample_batch <= MAX_SAMPLE_BATCH,
+            f"sample_batch must be <= {MAX_SAMPLE_BATCH}, got {self.sample_batch}",
+        )
 
     @property
     def n_nodes(self) -> int:

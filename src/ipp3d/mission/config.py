@@ -7,7 +7,7 @@ import dataclasses
 from ipp3d.belief.gp import GPConfig
 from ipp3d.config import Config, require
 from ipp3d.graph.dynamic_graph import GraphConfig
-from ipp3d.mission.reward import RewardConfig
+from ipp3d.mission.reward import MAX_WORKSPACE_ACTIONS, RewardConfig
 from ipp3d.sensing.camera import SensorConfig
 from ipp3d.world.generate import OrchardConfig
 
@@ -34,3 +34,10 @@ class MissionConfig(Config):
         require(self.budget > 0, f"budget must be > 0, got {self.budget}")
         require(self.max_steps >= 1, "max_steps must be >= 1")
         require(self.obs_interval > 0, "obs_interval must be > 0")
+        if self.reward.trace_set == "workspace":
+            n_actions = self.reward.workspace_grid**3 * len(self.graph.yaws)
+            require(
+                n_actions <= MAX_WORKSPACE_ACTIONS,
+                f"reward.workspace_grid: the workspace trace set has workspace_grid^3 * "
+                f"len(graph.yaws) = {n_actions} actions, at most {MAX_WORKSPACE_ACTIONS}",
+            )

@@ -19,6 +19,16 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from ipp3d.config import Config, require
+from ipp3d.graph.dynamic_graph import DEFAULT_YAWS
+
+MAX_WORKSPACE_GRID = 32
+"""Largest workspace grid per axis. The trace set holds grid^3 |D| actions (131072 at
+the cap with four yaws) and every step predicts the GP variance at all of them against
+every observation, an ``n_observations x grid^3 |D|`` matrix; the default is 8."""
+
+MAX_WORKSPACE_ACTIONS = MAX_WORKSPACE_GRID**3 * len(DEFAULT_YAWS)
+"""Largest workspace trace set grid^3 |D| (the largest grid with the paper's four yaws);
+finer yaw sets need a coarser grid."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,13 +46,18 @@ class RewardConfig(Config):
     trace_set: Literal["candidates", "workspace"] = "candidates"
     """Where Â is evaluated: the step's candidate actions or a workspace grid."""
     workspace_grid: int = 8
-    """Points per axis of the workspace grid (times |D| yaws) for ``trace_set: workspace``."""
+    """Points per axis of the workspace grid (times |D| yaws) for ``trace_set: workspace``,
+    at most 32."""
 
     def __post_init__(self) -> None:
         require(self.alpha >= 0, "alpha must be >= 0")
         require(self.delta >= 0, "delta must be >= 0")
         require(self.beta >= 0, "beta must be >= 0")
         require(self.workspace_grid >= 2, "workspace_grid must be >= 2")
+        require(
+            self.workspace_grid <= MAX_WORKSPACE_GRID,
+            f"workspace_grid must be <= {MAX_WORKSPACE_GRID}, got {self.workspace_grid}",
+        )
 
 
 class Reward(NamedTuple):

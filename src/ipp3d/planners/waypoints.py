@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ipp3d.config import read_utf8
 from ipp3d.errors import PathFileError
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
@@ -24,18 +25,19 @@ _BUDGET_EPS = 1e-9
 
 
 def load_waypoints(path: str | Path) -> list[Pose]:
-    """Read and validate a waypoint file."""
+    """Read and validate a waypoint file (UTF-8 text; every failure is a PathFileError)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise PathFileError(f"{path}: cannot read path file ({exc.strerror})") from None
+    text = read_utf8(path, PathFileError, "path file")
     rows: list[list[object]]
     if path.suffix.lower() == ".json":
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise PathFileError(f"{path}: not valid JSON ({exc})") from None
+        except RecursionError:
+            raise PathFileError(f"{path}: not valid JSON (nested too deeply)") from None
+        except ValueError:  # an integer with more digits than Python converts
+            raise PathFileError(f"{path}: not valid JSON (a number with too many digits)") from None
         if isinstance(data, dict):
             if set(data) != {"waypoints"}:
                 raise PathFileError(f'{path}: expected {{"waypoints": [...]}} or a list')
@@ -44,11 +46,13 @@ def load_waypoints(path: str | Path) -> list[Pose]:
             raise PathFileError(f"{path}: expected a list of [x, y, z, yaw]")
         rows = data
     elif path.suffix.lower() == ".csv":
-        reader = csv.reader(text.splitlines())
-        header = next(reader, None)
-        if header is None or [h.strip() for h in header] != ["x", "y", "z", "yaw"]:
+        try:
+            lines = list(csv.reader(text.splitlines()))
+        except csv.Error as exc:
+            raise PathFileError(f"{path}: not valid CSV ({exc})") from None
+        if not lines or [h.strip() for h in lines[0]] != ["x", "y", "z", "yaw"]:
             raise PathFileError(f"{path}: first line must be the header x,y,z,yaw")
-        rows = [row for row in reader if row]
+        rows = [row for row in lines[1:] if row]
     else:
         raise PathFileError(f"{path}: path files must end in .csv or .json")
     poses = []
@@ -56,10 +60,14 @@ def load_waypoints(path: str | Path) -> list[Pose]:
         where = f"{path}: waypoint {i + 1}"
         if not isinstance(row, list | tuple) or len(row) != 4:
             raise PathFileError(f"{where}: expected 4 values x, y, z, yaw")
+        if any(isinstance(v, bool) for v in row):
+            raise PathFileError(f"{where}: values must be numbers, got {row}")
         try:
             vals = [float(v) for v in row]  # type: ignore[arg-type]
         except (TypeError, ValueError):
             raise PathFileError(f"{where}: values must be numbers, got {row}") from None
+        except OverflowError:  # a JSON integer beyond the float range
+            raise PathFileError(f"{where}: values must be finite") from None
         if not all(math.isfinite(v) for v in vals):
             raise PathFileError(f"{where}: values must be finite")
         if not all(0.0 <= v <= 1.0 for v in vals[:3]):
