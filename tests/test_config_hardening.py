@@ -13,7 +13,7 @@ import pytest
 
 import ipp3d
 from ipp3d.belief.gp import MAX_INITIAL_CAPACITY, GPConfig, IncrementalGP
-from ipp3d.config import ALLOW_INF, Config
+from ipp3d.config import ALLOW_INF, Config, parse_yaml
 from ipp3d.errors import ConfigError, PathFileError
 from ipp3d.graph import GraphConfig
 from ipp3d.graph.dynamic_graph import MAX_NODES, MAX_SAMPLE_BATCH
@@ -255,6 +255,14 @@ def test_config_yaml_hostile_documents(tmp_path, text, reason):
     path.write_text(text)
     with pytest.raises(ConfigError, match=f"not valid YAML \\({reason}\\)"):
         MissionConfig.from_yaml(path)
+
+
+def test_parse_yaml_hostile_text():
+    assert parse_yaml("[1, .inf]") == [1, math.inf]
+    with pytest.raises(ConfigError, match="a number with too many digits"):
+        parse_yaml("1" * 5000)
+    with pytest.raises(ConfigError, match="nested too deeply"):
+        parse_yaml("[" * 5000)
 
 
 @pytest.mark.parametrize("override", ["gp.length_scale=[1", "graph.yaws=[0, 1", "budget={"])

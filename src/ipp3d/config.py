@@ -134,11 +134,12 @@ def _checked_post_init(post_init: Callable[[Any], None]) -> Callable[[Any], None
     return wrapper
 
 
-def _parse_yaml(text: str) -> Any:
+def parse_yaml(text: str) -> Any:
     """``yaml.safe_load`` whose non-YAML failures become ConfigError (YAMLError passes).
 
     PyYAML lets two errors of a hostile document escape as other types: an integer with
     more digits than Python converts (ValueError) and very deep nesting (RecursionError).
+    Every parser of user YAML (files, ``KEY=VALUE`` options) should use this.
     """
     try:
         return yaml.safe_load(text)
@@ -203,7 +204,7 @@ class Config:
         path = Path(path)
         text = read_utf8(path, ConfigError, "config file")
         try:
-            data = _parse_yaml(text)
+            data = parse_yaml(text)
         except yaml.YAMLError as exc:
             raise ConfigError(f"{path}: not valid YAML ({yaml_error_line(exc)})") from None
         except ConfigError as exc:
@@ -234,7 +235,7 @@ class Config:
             if not sep or not key:
                 raise ConfigError(f"override {item!r}: expected the form key.sub=value")
             try:
-                value = _parse_yaml(raw)
+                value = parse_yaml(raw)
             except yaml.YAMLError:
                 value = raw
             except ConfigError as exc:
