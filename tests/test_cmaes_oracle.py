@@ -1,4 +1,8 @@
-"""The ``cmaes`` and ``oracle`` planners on small worlds: safety, budget, seeds, speed."""
+"""The ``cmaes`` and ``oracle`` planners on small worlds: safety, budget, seeds, speed.
+
+Their compute budgets (``step_time``, ``improve_time``) are tested on fake clocks, so the
+amount of search they allow is exact whatever the machine's load.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +25,46 @@ from ipp3d.world.voxels import FREE, UNKNOWN
 BUDGET = 1.2
 FIXED_SEARCH = {"step_time": 30.0, "max_iterations": 8}
 """A generation limit with ample time: the search is the same on every run."""
-STEP_TIME_TOLERANCE_S = 0.25
+GENERATION_S = 0.25
+"""Fake seconds each objective evaluation takes (the start sequences' and each generation's;
+powers of two: the sums are exact)."""
+FAKE_STEP_TIME = 0.875
+"""With ``GENERATION_S``: generations 1 and 2 start (at 0.25 and 0.5); the third does not,
+as it would end at 1.0 although 0.125 is left when it would start."""
+FAKE_GENERATIONS = 2
+ORACLE_ROUNDS_BUDGET = 3.0
+"""A budget whose tour improves in its first round (so rounds can be cut short)."""
+
+
+class FakeClock:
+    """A clock that only moves when told to, or by ``tick`` seconds per read."""
+
+    def __init__(self, tick: float = 0.0) -> None:
+        self.now = 0.0
+        self.tick = tick
+
+    def __call__(self) -> float:
+        t = self.now
+        self.now += self.tick
+        return t
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def _time_objective(planner: CmaesPlanner, seconds: float) -> FakeClock:
+    """Put ``planner`` on a fake clock advancing ``seconds`` per objective evaluation."""
+    clock = FakeClock()
+    inner = planner.objective
+
+    def timed(mission: Mission, x: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+        result = inner(mission, x, yaws)
+        clock.advance(seconds)
+        return result
+
+    planner.objective = timed  # type: ignore[method-assign]
+    planner.clock = clock
+    return clock
 
 
 @pytest.fixture(scope="module")
@@ -103,24 +146,50 @@ def test_cmaes_is_deterministic(small_world: World) -> None:
     assert [tuple(p) for p in c.mission.path] != [tuple(p) for p in a.mission.path]
 
 
-@pytest.mark.parametrize("step_time", [0.03, 0.15])
-def test_cmaes_respects_step_time(small_world: World, step_time: float) -> None:
+def test_cmaes_step_time_predicts_the_next_generation(small_world: World) -> None:
     mission = Mission(small_world, MissionConfig(budget=0.8), seed=3)
-    planner = make_planner("cmaes", {"step_time": step_time, "max_iterations": 0})
-    planner.reset(mission, np.random.default_rng(3))
-    assert isinstance(planner, CmaesPlanner)
-    planner.plan(mission)  # untimed: the first call may compile numba kernels (cold cache)
-    generations = []
-    while not planner.finished(mission):
-        t0 = time.perf_counter()
-        decision = planner.plan(mission)
-        assert time.perf_counter() - t0 <= step_time + STEP_TIME_TOLERANCE_S
-        generations.append(planner.last_generations)
+    timed = make_planner("cmaes", {"step_time": FAKE_STEP_TIME, "max_iterations": 0})
+    limited = make_planner("cmaes", {"step_time": 30.0, "max_iterations": FAKE_GENERATIONS})
+    assert isinstance(timed, CmaesPlanner)
+    assert isinstance(limited, CmaesPlanner)
+    _time_objective(timed, GENERATION_S)
+    timed.reset(mission, np.random.default_rng(3))
+    limited.reset(mission, np.random.default_rng(3))
+    decisions = 0
+    while not timed.finished(mission) and decisions < 4:
+        decision = timed.plan(mission)
+        assert timed.last_generations == FAKE_GENERATIONS
+        # the clock decides only how far the search goes: the same search as a limit
+        assert limited.plan(mission) == decision
         if isinstance(decision, Pose):
             mission.fly_to(decision)
         else:
             mission.step(decision)
-    assert max(generations) >= 1
+        decisions += 1
+    assert decisions > 1
+
+
+def test_cmaes_without_time_for_a_generation_still_decides(small_world: World) -> None:
+    mission = Mission(small_world, MissionConfig(budget=BUDGET), seed=1)
+    planner = make_planner("cmaes", {"step_time": FAKE_STEP_TIME})
+    assert isinstance(planner, CmaesPlanner)
+    # scoring the start sequences alone takes longer than step_time
+    _time_objective(planner, 2 * FAKE_STEP_TIME)
+    planner.reset(mission, np.random.default_rng(1))
+    decision = planner.plan(mission)
+    assert planner.last_generations == 0
+    if isinstance(decision, Pose):
+        mission.fly_to(decision)
+        assert mission.collisions == 0
+    else:
+        assert mission.graph.legal[decision]
+
+
+def test_cmaes_and_oracle_take_a_clock() -> None:
+    clock = FakeClock()
+    for cls in (CmaesPlanner, OraclePlanner):
+        assert cls(clock=clock).clock is clock
+        assert cls().clock is time.perf_counter
 
 
 def test_cmaes_leaves_global_rng_and_disk_alone(
@@ -239,13 +308,21 @@ def test_oracle_finds_more_than_random(test_world: World) -> None:
 
 
 def test_oracle_improve_time_bounds_the_improvement_rounds(small_world: World) -> None:
-    rounds = {}
-    for improve_time in (1e-6, 30.0):
-        mission = Mission(small_world, MissionConfig(budget=BUDGET), seed=1)
+    def rounds(improve_time: float, tick: float) -> int:
+        mission = Mission(small_world, MissionConfig(budget=ORACLE_ROUNDS_BUDGET), seed=1)
         planner = make_planner("oracle", {"improve_time": improve_time})
+        assert isinstance(planner, OraclePlanner)
+        planner.clock = FakeClock(tick)
         planner.reset(mission, np.random.default_rng(1))
         planner.plan(mission)
         assert planner.tour  # the first greedy tour is always planned
-        rounds[improve_time] = planner.last_rounds
-    assert rounds[1e-6] == 0
-    assert rounds[30.0] >= 1
+        return planner.last_rounds
+
+    # a frozen clock: the rounds end by themselves (no improvement, or improve_rounds)
+    free = rounds(1.0, 0.0)
+    assert free >= 2
+    # the clock starts the budget and is read before each round, one second per read:
+    # round k starts only while k < improve_time
+    assert rounds(0.5, 1.0) == 0
+    assert rounds(1.5, 1.0) == 1
+    assert rounds(free + 0.5, 1.0) == free

@@ -1,8 +1,15 @@
-"""The search planners ``rig-tree`` and ``mcts``: safety, budget, determinism, timing, skill."""
+"""The search planners ``rig-tree`` and ``mcts``: safety, budget, determinism, timing, skill.
+
+Timing is tested on a fake clock that advances only when a search iteration ends, so the
+number of iterations ``step_time`` allows is exact whatever the machine's load (the
+real-time smoke check is part of the planner contract).
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -12,16 +19,28 @@ from ipp3d.evaluation.runner import run_mission
 from ipp3d.graph.dynamic_graph import action_cost
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
-from ipp3d.planners.mcts import MCTSConfig
-from ipp3d.planners.rig_tree import BranchGP, RIGTreeConfig, information_gain, known_clearance
+from ipp3d.planners.base import AnytimePlanner, Decision
+from ipp3d.planners.mcts import MCTSConfig, MCTSPlanner
+from ipp3d.planners.rig_tree import (
+    BranchGP,
+    RIGTreeConfig,
+    RIGTreePlanner,
+    information_gain,
+    known_clearance,
+)
 from ipp3d.world import Pose, World
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
 from ipp3d.world.voxels import FREE, UNKNOWN
 
 SEARCH_PLANNERS = ("rig-tree", "mcts")
 SMALL_BUDGET = 1.5
-STEP_TIME_TOLERANCE_S = 0.1
-"""Allowed overrun of ``step_time`` per decision (one search iteration, GC, load)."""
+ITERATION_S = 0.125
+"""Fake seconds each search iteration takes (a power of two: the sums are exact)."""
+FAKE_STEP_TIME = 1.0
+"""``step_time`` on the fake clock: exactly ``FAKE_ITERATIONS`` iterations fit."""
+FAKE_ITERATIONS = 8
+ITERATION_METHOD = {"rig-tree": "_iterate", "mcts": "_simulate"}
+"""The method running one search iteration of each planner."""
 FIXED_ITERATIONS = {"max_iterations": 25, "step_time": 30.0}
 """An iteration limit with ample time: the amount of search is fixed."""
 SKILL_BUDGET = 2.0
@@ -31,6 +50,44 @@ SKILL_SEEDS = range(4)
 @pytest.fixture(params=SEARCH_PLANNERS)
 def name(request: pytest.FixtureRequest) -> str:
     return request.param
+
+
+class FakeClock:
+    """A clock that only moves when told to, or by ``tick`` seconds per read."""
+
+    def __init__(self, tick: float = 0.0) -> None:
+        self.now = 0.0
+        self.tick = tick
+
+    def __call__(self) -> float:
+        t = self.now
+        self.now += self.tick
+        return t
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def _time_iterations(planner: AnytimePlanner, method: str, seconds: float) -> FakeClock:
+    """Put ``planner`` on a fake clock that advances ``seconds`` per call of ``method``."""
+    clock = FakeClock()
+    inner: Callable[..., Any] = getattr(planner, method)
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        result = inner(*args, **kwargs)
+        clock.advance(seconds)
+        return result
+
+    setattr(planner, method, timed)
+    planner.clock = clock
+    return clock
+
+
+def _apply(mission: Mission, decision: Decision) -> None:
+    if isinstance(decision, Pose):
+        mission.fly_to(decision)
+    else:
+        mission.step(decision)
 
 
 def _advanced_mission(world: World, steps: int) -> Mission:
@@ -131,22 +188,46 @@ def test_fixed_iterations_are_deterministic(name: str, test_world: World) -> Non
     assert runs[0].mission.targets_found == runs[1].mission.targets_found
 
 
-@pytest.mark.parametrize("step_time", [0.03, 0.15])
-def test_step_time_is_respected(name: str, test_world: World, step_time: float) -> None:
+def test_step_time_fixes_the_iterations_on_a_fake_clock(name: str, test_world: World) -> None:
     mission = _advanced_mission(test_world, 8)
-    planner = make_planner(name, {"step_time": step_time})
-    planner.reset(mission, np.random.default_rng(0))
-    planner.plan(mission)  # untimed: the first call may compile numba kernels (cold cache)
+    timed = make_planner(name, {"step_time": FAKE_STEP_TIME})
+    assert isinstance(timed, AnytimePlanner)
+    _time_iterations(timed, ITERATION_METHOD[name], ITERATION_S)
+    limited = make_planner(name, {"max_iterations": FAKE_ITERATIONS, "step_time": 30.0})
+    timed.reset(mission, np.random.default_rng(0))
+    limited.reset(mission, np.random.default_rng(0))
     for _ in range(3):
-        t0 = time.perf_counter()
-        decision = planner.plan(mission)
-        elapsed = time.perf_counter() - t0
-        assert elapsed <= step_time + STEP_TIME_TOLERANCE_S
-        assert planner.last_iterations > 1  # type: ignore[attr-defined]
-        if isinstance(decision, Pose):
-            mission.fly_to(decision)
-        else:
-            mission.step(decision)
+        decision = timed.plan(mission)
+        # the deadline restarts with each decision; the set-up takes no fake time
+        assert timed.last_iterations == FAKE_ITERATIONS  # type: ignore[attr-defined]
+        # the clock decides only how far the search goes: the same search as a limit
+        assert limited.plan(mission) == decision
+        _apply(mission, decision)
+
+
+def test_a_spent_step_time_stops_rig_tree_before_and_mcts_after_one_iteration(
+    name: str, test_world: World
+) -> None:
+    mission = _advanced_mission(test_world, 8)
+    # every read is a whole step_time after the previous one: the set-up spends it all
+    clock = FakeClock(tick=FAKE_STEP_TIME)
+    planner = make_planner(name, {"step_time": FAKE_STEP_TIME})
+    assert isinstance(planner, AnytimePlanner)
+    planner.clock = clock
+    planner.reset(mission, np.random.default_rng(0))
+    decision = planner.plan(mission)
+    assert planner.last_iterations == {"rig-tree": 0, "mcts": 1}[name]  # type: ignore[attr-defined]
+    # no tree: both fall back to a legal node of the dynamic graph
+    assert isinstance(decision, int)
+    assert mission.graph.legal[decision]
+
+
+def test_clock_can_be_given_to_the_constructor() -> None:
+    clock = FakeClock()
+    for cls in (RIGTreePlanner, MCTSPlanner):
+        planner = cls(clock=clock)
+        assert planner.clock is clock
+        assert cls().clock is time.perf_counter
 
 
 def test_finds_at_least_as_many_targets_as_random(name: str, test_world: World) -> None:

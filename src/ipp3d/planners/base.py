@@ -4,12 +4,15 @@ A planner looks at a :class:`~ipp3d.mission.Mission` (belief, GP, current dynami
 budget) and returns a :data:`Decision`: a node index of ``mission.graph`` or a free
 :class:`~ipp3d.world.Pose` to fly to in a straight line. Planners register themselves by
 name with :func:`register`; :func:`make_planner` builds one from its name and options.
+Planners that search until a compute deadline derive from :class:`AnytimePlanner`, which
+reads the time from an injectable :data:`Clock`.
 """
 
 from __future__ import annotations
 
 import abc
 import dataclasses
+import time
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -22,6 +25,9 @@ from ipp3d.world.pose import Pose
 
 Decision = int | Pose
 """A graph node index, or a pose to fly to directly."""
+
+Clock = Callable[[], float]
+"""A monotonic time source in seconds (:func:`time.perf_counter` by default)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +72,43 @@ class Planner(abc.ABC):
     def finished(self, mission: Mission) -> bool:
         """Whether the planner has nothing more to do (default: the mission is over)."""
         return mission.done
+
+
+class AnytimePlanner(Planner):
+    """A planner whose search runs until a compute deadline read from :attr:`clock`.
+
+    ``clock`` defaults to :func:`time.perf_counter`; pass another one to the constructor,
+    or assign the attribute, to control the time the search sees (a fake clock makes
+    the amount of search exactly predictable). It is no config field: a clock is not
+    serialisable. Where each planner compares the clock with its budget is part of
+    that planner's documented semantics.
+    """
+
+    def __init__(self, config: PlannerConfig | None = None, clock: Clock | None = None) -> None:
+        super().__init__(config)
+        self.clock: Clock = time.perf_counter if clock is None else clock
+
+    def deadline(self, seconds: float) -> Deadline:
+        """A deadline ``seconds`` from now on this planner's clock."""
+        return Deadline(self.clock, seconds)
+
+
+class Deadline:
+    """A compute budget of ``seconds`` that started when it was created, on ``clock``."""
+
+    def __init__(self, clock: Clock, seconds: float) -> None:
+        self.clock = clock
+        self.seconds = seconds
+        self.start = clock()
+        self.end = self.start + seconds
+
+    def elapsed(self) -> float:
+        """Seconds since the start (reads the clock)."""
+        return self.clock() - self.start
+
+    def expired(self) -> bool:
+        """Whether the budget is spent (reads the clock)."""
+        return self.clock() >= self.end
 
 
 PlannerFactory = Callable[..., Planner]

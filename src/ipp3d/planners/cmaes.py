@@ -28,9 +28,14 @@ end of the budget to what can still be afforded.
 Only the first waypoint is executed (returned as a :class:`~ipp3d.world.Pose`); it is
 re-checked before it is returned. If no feasible sequence was found, the planner falls
 back to the best legal node of ``mission.graph`` by one-step UCB per cost (the
-``greedy`` score) and returns its index. The search stops after ``step_time`` seconds or
-``max_iterations`` generations (0 = no limit); with a generation limit and ample time
-the decision is deterministic for a fixed seed. All sampling comes from the planner's
+``greedy`` score) and returns its index. The search stops after ``max_iterations``
+generations (0 = no limit) or when the next generation is **predicted** to overrun
+``step_time``: with the planner's :attr:`~ipp3d.planners.base.AnytimePlanner.clock` read
+before each generation, one starts only while the time since the decision started (the
+scoring of the start sequences counts) plus the duration of the previous generation is at
+most ``step_time`` (the first generation only needs time left). A decision may thus run
+no generation (the best start sequence is then the result); with a generation limit and
+ample time it is deterministic for a fixed seed. All sampling comes from the planner's
 generator (``cma`` gets it as its ``randn``; the global NumPy RNG is never touched) and
 ``cma`` writes no files.
 """
@@ -39,7 +44,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 import warnings
 from contextlib import AbstractContextManager, nullcontext
 from typing import Any
@@ -50,7 +54,7 @@ from ipp3d.belief.gp import IncrementalGP, embed_actions, matern
 from ipp3d.config import require
 from ipp3d.errors import ConfigError
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import Decision, Planner, SearchConfig, register
+from ipp3d.planners.base import AnytimePlanner, Clock, Decision, SearchConfig, register
 from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
 from ipp3d.world.pose import Pose
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
@@ -75,7 +79,8 @@ class CmaesConfig(SearchConfig):
     iteration is one CMA-ES generation."""
 
     step_time: float = 1.0
-    """Compute budget per decision in seconds."""
+    """Compute budget per decision in seconds; a generation starts only if the previous
+    one's duration still fits in it."""
     horizon: int = 2
     """Waypoints per optimised sequence (only the first is executed). Two scored best on
     the benchmark worlds; longer sequences dilute the per-cost objective."""
@@ -140,15 +145,20 @@ class Sequences:
 
 
 @register
-class CmaesPlanner(Planner):
-    """Receding-horizon CMA-ES on GP-UCB per cost (see the module docstring)."""
+class CmaesPlanner(AnytimePlanner):
+    """Receding-horizon CMA-ES on GP-UCB per cost (see the module docstring).
+
+    ``step_time`` is checked before each generation against the time spent plus the
+    previous generation's duration; ``clock`` replaces :func:`time.perf_counter` as the
+    time source.
+    """
 
     name = "cmaes"
     config_class = CmaesConfig
     config: CmaesConfig
 
-    def __init__(self, config: CmaesConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, config: CmaesConfig | None = None, clock: Clock | None = None) -> None:
+        super().__init__(config, clock)
         try:
             import cma  # heavy (imports scipy.stats and matplotlib): only when used
         except ImportError:  # pragma: no cover - depends on the environment
@@ -185,8 +195,8 @@ class CmaesPlanner(Planner):
             return self._plan(mission)
 
     def _plan(self, mission: Mission) -> Decision:
-        t_start = time.perf_counter()
         cfg = self.config
+        deadline = self.deadline(cfg.step_time)
         if self._buf is None or self._buf.shape[0] < 3 * mission.world.resolution + 3:
             self._buf = traversal_buffer(mission.world.resolution)
         horizon = self._horizon(mission)
@@ -216,10 +226,9 @@ class CmaesPlanner(Planner):
             while not es.stop():
                 if cfg.max_iterations and generations >= cfg.max_iterations:
                     break
-                elapsed = time.perf_counter() - t_start
-                if elapsed + generation_s > cfg.step_time:
+                if deadline.elapsed() + generation_s > deadline.seconds:
                     break
-                t_gen = time.perf_counter()
+                t_gen = self.clock()
                 population = np.asarray(es.ask())
                 f = self.objective(mission, population, yaws)
                 es.tell(list(population), f.tolist())
@@ -227,7 +236,7 @@ class CmaesPlanner(Planner):
                 if f[k] < best_f:
                     best_x, best_f = population[k].copy(), float(f[k])
                 generations += 1
-                generation_s = time.perf_counter() - t_gen
+                generation_s = self.clock() - t_gen
         self.last_generations = generations
         self.last_fallback = False
         if best_f < cfg.infeasible_penalty:

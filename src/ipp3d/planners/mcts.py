@@ -27,20 +27,25 @@ Every decision runs UCT (Kocsis & Szepesvári, ECML 2006) from the current pose:
 
 Receding horizon: the most visited root action is executed (a node index of
 ``mission.graph``) and the search restarts at the next step.
+
+Compute budget: **at least one simulation** always runs; the planner's
+:attr:`~ipp3d.planners.base.AnytimePlanner.clock` is read before every later one, and the
+search goes on while less than ``step_time`` has passed since the decision started (the
+root's set-up counts). A decision thus overruns ``step_time`` by at most one simulation,
+or by the first one when the set-up alone took longer.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 import numba
 import numpy as np
 
 from ipp3d.config import require
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import Decision, Planner, SearchConfig, register
+from ipp3d.planners.base import AnytimePlanner, Clock, Decision, SearchConfig, register
 from ipp3d.planners.rig_tree import DEFAULT_BETA, BranchGP, information_gain, known_clearance
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
 from ipp3d.world.voxels import FREE, UNKNOWN
@@ -198,15 +203,20 @@ class _Node:
 
 
 @register
-class MCTSPlanner(Planner):
-    """UCT over dynamic-graph actions; executes the most visited root action."""
+class MCTSPlanner(AnytimePlanner):
+    """UCT over dynamic-graph actions; executes the most visited root action.
+
+    ``step_time`` is checked before each simulation after the first, which always runs
+    (see the module docstring); ``clock`` replaces :func:`time.perf_counter` as the time
+    source.
+    """
 
     name = "mcts"
     config_class = MCTSConfig
     config: MCTSConfig
 
-    def __init__(self, config: MCTSConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, config: MCTSConfig | None = None, clock: Clock | None = None) -> None:
+        super().__init__(config, clock)
         self.last_iterations = 0
         """Simulations of the last decision (diagnostics)."""
         self._buf = traversal_buffer(1)
@@ -216,9 +226,8 @@ class MCTSPlanner(Planner):
         self._buf = traversal_buffer(mission.belief.labels.shape[0])
 
     def plan(self, mission: Mission) -> Decision:
-        t0 = time.perf_counter()
         cfg = self.config
-        deadline = t0 + cfg.step_time
+        deadline = self.deadline(cfg.step_time)
         rng = np.random.default_rng(int(self.rng.integers(_SEED_BITS)))
         self._mission = mission
         self._rng = rng
@@ -248,7 +257,7 @@ class MCTSPlanner(Planner):
         while self._gp.size < cfg.max_nodes - cfg.rollout_depth - 1:
             if cfg.max_iterations and it >= cfg.max_iterations:
                 break
-            if it and time.perf_counter() >= deadline:
+            if it and deadline.expired():
                 break
             it += 1
             self._simulate(root)

@@ -23,6 +23,11 @@ fruit) and plans the whole mission once, on its first decision:
    shorter of 2-opt on the insertion order and nearest neighbour + 2-opt) and the freed
    budget is filled again, for ``improve_rounds`` rounds or until ``improve_time`` is spent.
 
+Compute budget: ``improve_time`` starts with the planning decision, on the planner's
+:attr:`~ipp3d.planners.base.AnytimePlanner.clock`; it is read **before every improvement
+round** (the first greedy tour is always built, and a round in progress is finished), so
+the rounds overrun ``improve_time`` by at most one round.
+
 Decisions are the tour's poses, flown with :meth:`~ipp3d.mission.Mission.fly_to`
 (intermediate routing waypoints carry the next view's yaw, so the turn is paid once per
 leg). Every segment is clear of true occupied space by construction; the observations
@@ -34,7 +39,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import time
 from typing import Literal
 
 import numba
@@ -45,7 +49,14 @@ from scipy.sparse.csgraph import shortest_path
 from ipp3d.config import require
 from ipp3d.errors import IllegalActionError
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.planners.base import (
+    AnytimePlanner,
+    Clock,
+    Deadline,
+    Decision,
+    PlannerConfig,
+    register,
+)
 from ipp3d.sensing.camera import Camera
 from ipp3d.world.pose import Pose, wrap_yaw
 from ipp3d.world.scenario import Crown, Scenario, Tree
@@ -119,15 +130,19 @@ def _clear_pairs(labels: np.ndarray, points: np.ndarray, free: int, out: np.ndar
 
 
 @register
-class OraclePlanner(Planner):
-    """Coverage tour of the true trees, planned once, flown pose by pose."""
+class OraclePlanner(AnytimePlanner):
+    """Coverage tour of the true trees, planned once, flown pose by pose.
+
+    ``improve_time`` is checked before each tour-improvement round (see the module
+    docstring); ``clock`` replaces :func:`time.perf_counter` as the time source.
+    """
 
     name = "oracle"
     config_class = OracleConfig
     config: OracleConfig
 
-    def __init__(self, config: OracleConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, config: OracleConfig | None = None, clock: Clock | None = None) -> None:
+        super().__init__(config, clock)
         self.waypoints: list[Pose] = []
         self.views: np.ndarray = np.zeros((0, 4))
         """All candidate view poses of the last plan (``n x 4``)."""
@@ -167,7 +182,7 @@ class OraclePlanner(Planner):
     # -- planning ------------------------------------------------------------------------
     def build_plan(self, mission: Mission) -> list[Pose]:
         """The full waypoint list from the mission's current pose (see the module doc)."""
-        deadline = time.perf_counter() + self.config.improve_time
+        deadline = self.deadline(self.config.improve_time)
         world = mission.world
         scenario = world.scenario
         start = mission.pose
@@ -302,7 +317,7 @@ class OraclePlanner(Planner):
         vis: sparse.csr_matrix,
         weights: np.ndarray,
         budget: float,
-        deadline: float,
+        deadline: Deadline,
     ) -> list[int]:
         """Greedy coverage-per-cost insertion, alternating with TSP re-ordering."""
         cfg = self.config
@@ -313,7 +328,7 @@ class OraclePlanner(Planner):
         tour = self._fill(tour, cost, vis, vis_bool, weights, covered, limit)
         self.last_rounds = 0
         for _ in range(cfg.improve_rounds):
-            if time.perf_counter() >= deadline:
+            if deadline.expired():
                 break
             self.last_rounds += 1
             best = _two_opt(tour, cost)

@@ -30,6 +30,12 @@ the horizon budget); its **first edge** is executed (a free
 regrown at the next step. Observations are simulated at the node poses only (the
 intermediate shots every ``obs_interval`` of travel are not).
 
+Compute budget: the planner's :attr:`~ipp3d.planners.base.AnytimePlanner.clock` is read
+**before every sampling iteration, the first included**; the tree grows while less than
+``step_time`` has passed since the decision started (the tree set-up counts), so a
+decision may run no iteration at all (it then falls back to the best graph node) and
+overruns ``step_time`` by at most the iteration in progress.
+
 :class:`BranchGP` is shared with the :mod:`~ipp3d.planners.mcts` planner.
 """
 
@@ -37,7 +43,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from typing import Literal
 
 import numba
@@ -46,7 +51,7 @@ import numpy as np
 from ipp3d.belief.gp import IncrementalGP, embed_actions
 from ipp3d.config import require
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import Decision, Planner, SearchConfig, register
+from ipp3d.planners.base import AnytimePlanner, Clock, Decision, SearchConfig, register
 from ipp3d.world.pose import Pose
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
 from ipp3d.world.voxels import FREE, UNKNOWN
@@ -457,15 +462,19 @@ class _Tree:
 
 
 @register
-class RIGTreePlanner(Planner):
-    """RIG-tree in known-free space with GP information gain; executes the best first edge."""
+class RIGTreePlanner(AnytimePlanner):
+    """RIG-tree in known-free space with GP information gain; executes the best first edge.
+
+    ``step_time`` is checked before each sampling iteration, the first included (see the
+    module docstring); ``clock`` replaces :func:`time.perf_counter` as the time source.
+    """
 
     name = "rig-tree"
     config_class = RIGTreeConfig
     config: RIGTreeConfig
 
-    def __init__(self, config: RIGTreeConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, config: RIGTreeConfig | None = None, clock: Clock | None = None) -> None:
+        super().__init__(config, clock)
         self._buf = traversal_buffer(1)
         self.last_iterations = 0
         """Sampling iterations of the last decision (diagnostics)."""
@@ -477,9 +486,8 @@ class RIGTreePlanner(Planner):
         self._buf = traversal_buffer(mission.belief.labels.shape[0])
 
     def plan(self, mission: Mission) -> Decision:
-        t0 = time.perf_counter()
         cfg = self.config
-        deadline = t0 + cfg.step_time
+        deadline = self.deadline(cfg.step_time)
         # a fresh stream per decision: how far one search got never shifts the next one
         rng = np.random.default_rng(int(self.rng.integers(_SEED_BITS)))
         gcfg = mission.config.graph
@@ -504,7 +512,7 @@ class RIGTreePlanner(Planner):
         while gp.size < cfg.max_nodes and not tree.closed[: gp.size].all():
             if cfg.max_iterations and it >= cfg.max_iterations:
                 break
-            if time.perf_counter() >= deadline:
+            if deadline.expired():
                 break
             it += 1
             if not self._iterate(tree, sampler, rng, labels, yaws, budget, min_edge, mission):
