@@ -30,3 +30,7 @@ class IllegalActionError(Ipp3dError, ValueError):
 
 class CheckpointError(Ipp3dError, ValueError):
     """A checkpoint that is missing, corrupted or does not match the configured network."""
+
+
+class OutputError(Ipp3dError):
+    """An output location (``--out``) that cannot be created or written, or is in use."""

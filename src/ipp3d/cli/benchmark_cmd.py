@@ -4,21 +4,28 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ipp3d.cli.common import (
     SCENARIOS,
+    add_budget_arg,
     add_config_args,
-    load_mission_config,
-    positive_float,
+    load_mission_config_with_budget,
+    parse_option_value,
     positive_int,
+    prepare_out_dir,
     seed_int,
 )
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import DEFAULT_SEED0, Protocol, run_benchmark
+from ipp3d.evaluation.benchmark import DEFAULT_SEED0, MISSIONS_FILE, Protocol, run_benchmark
+from ipp3d.ray_connect import connect_ray
+
+EXIT_ALL_FAILED = 1
+"""Exit status when not a single mission of the protocol succeeded."""
+ERROR_EXCERPT_CHARS = 200
+"""How much of the first mission error the all-failed message quotes."""
 
 
 def parse_planner_options(items: list[str]) -> dict[str, dict[str, Any]]:
@@ -29,24 +36,32 @@ def parse_planner_options(items: list[str]) -> dict[str, dict[str, Any]]:
         name, dot, field = key.partition(".")
         if not sep or not dot or not name or not field:
             raise ConfigError(f"planner option {item!r}: expected PLANNER.KEY=VALUE")
-        out.setdefault(name, {})[field] = yaml.safe_load(raw)
+        out.setdefault(name, {})[field] = parse_option_value(item, raw)
     return out
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the command."""
-    p = sub.add_parser("benchmark", help="run many missions and write tables and curves")
+    p = sub.add_parser(
+        "benchmark",
+        help="run many missions and write tables and curves",
+        description="Run or resume a benchmark protocol in --out. Exits 1 when every "
+        "mission failed; one folder runs one benchmark at a time.",
+    )
     p.add_argument("--planners", required=True, help="comma-separated planner names")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
     p.add_argument("--worlds", type=positive_int, required=True)
     p.add_argument("--trials", type=positive_int, required=True)
-    p.add_argument("--budget", type=positive_float, default=10.0)
-    p.add_argument("--out", type=Path, required=True)
+    add_budget_arg(p)
+    p.add_argument("--out", type=Path, required=True, help="benchmark folder (resumable)")
     p.add_argument("--seed0", type=seed_int, default=DEFAULT_SEED0, help="first test-world seed")
     p.add_argument(
         "--workers", type=positive_int, default=os.cpu_count() or 1, help="local processes"
     )
-    p.add_argument("--ray-address", help="run on this Ray cluster ('auto' after `ray start`)")
+    p.add_argument(
+        "--ray-address",
+        help="run on this Ray cluster: HOST:PORT, or 'auto' after `ray start`",
+    )
     p.add_argument(
         "--planner-option",
         action="append",
@@ -62,18 +77,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate the protocol, run or resume it, print the table."""
     planners = tuple(name.strip() for name in args.planners.split(",") if name.strip())
+    config = load_mission_config_with_budget(args)
     protocol = Protocol(
         planners=planners,
         scenario=args.scenario,
         worlds=args.worlds,
         trials=args.trials,
-        budget=args.budget,
+        budget=config.budget,
         seed0=args.seed0,
-        config=load_mission_config(args),
+        config=config,
         planner_options=parse_planner_options(args.planner_option),
     )
     protocol.validate_planners()
-    run_benchmark(
+    if args.ray_address:
+        connect_ray(args.ray_address)  # a cluster that is not there fails before any output
+    prepare_out_dir(args.out)
+    rows = run_benchmark(
         protocol,
         args.out,
         workers=args.workers,
@@ -82,4 +101,12 @@ def run(args: argparse.Namespace) -> int:
     )
     print((args.out / "table.md").read_text(), end="")
     print(f"results in {args.out}/ (missions.csv, summary.json, table.md, curves.csv, curves.png)")
+    failed = [r for r in rows if r["error"]]
+    if rows and len(failed) == len(rows):
+        first = failed[0]["error"][:ERROR_EXCERPT_CHARS]
+        sys.stderr.write(
+            f"ipp3d benchmark: every mission failed ({len(failed)} of {len(rows)}; first: "
+            f"{first}); see the error column of {args.out / MISSIONS_FILE}\n"
+        )
+        return EXIT_ALL_FAILED
     return 0

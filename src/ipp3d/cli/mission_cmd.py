@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 from typing import Any
 
@@ -11,11 +12,15 @@ from tqdm import tqdm
 
 from ipp3d.cli.common import (
     SCENARIOS,
+    add_budget_arg,
     add_config_args,
-    load_mission_config,
+    load_mission_config_with_budget,
     make_scenario,
-    positive_float,
+    parse_option_value,
+    path_exists,
+    prepare_out_dir,
     seed_int,
+    writing_output,
 )
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.metrics import UAV_SPEED_M_S, flight_time_s, metric_path_length
@@ -33,7 +38,7 @@ def parse_options(items: list[str]) -> dict[str, Any]:
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ConfigError(f"planner option {item!r}: expected KEY=VALUE")
-        options[key] = yaml.safe_load(raw)
+        options[key] = parse_option_value(item, raw)
     return options
 
 
@@ -43,8 +48,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--planner", default="greedy", help=f"one of: {', '.join(available_planners())}")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
     p.add_argument("--seed", type=seed_int, default=0, help="fixes the world and the mission")
-    p.add_argument("--budget", type=positive_float, default=10.0)
-    p.add_argument("--out", type=Path, default=Path("out"))
+    add_budget_arg(p)
+    p.add_argument(
+        "--out", type=Path, default=Path("out"), help="output folder, checked before flying"
+    )
     p.add_argument("--scenario-file", type=Path, help="JSON/YAML scenario instead of --scenario")
     p.add_argument("--path", type=Path, help="waypoint file (CSV/JSON) for --planner waypoints")
     p.add_argument("--checkpoint", type=Path, help="policy weights or run folder for --planner rl")
@@ -63,8 +70,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Validate every input, fly the mission, then write the outputs."""
-    config = load_mission_config(args)
-    config = config.replace(budget=args.budget)
+    config = load_mission_config_with_budget(args)
     if args.no_occlusion:
         config = config.replace(sensor=config.sensor.replace(occlusion=False))
     options = parse_options(args.planner_option)
@@ -80,6 +86,9 @@ def run(args: argparse.Namespace) -> int:
     scenario = make_scenario(args.scenario, args.seed, config.orchard, args.scenario_file)
     world = World(scenario)
     scenario_label = f"file:{args.scenario_file}" if args.scenario_file else args.scenario
+    out: Path = args.out
+    created = not path_exists(out)
+    prepare_out_dir(out)  # a folder that cannot be written fails now, not after the flight
 
     animator = None
     if args.gif:
@@ -107,6 +116,11 @@ def run(args: argparse.Namespace) -> int:
         result = run_mission(
             world, planner, config, seed=args.seed, record_graphs=False, on_step=on_step
         )
+    except BaseException:
+        if created:  # leave nothing behind for a mission that did not finish
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     finally:
         bar.close()
 
@@ -120,19 +134,20 @@ def run(args: argparse.Namespace) -> int:
         summary["uav_speed_m_s"] = UAV_SPEED_M_S
         summary["flight_time_s"] = round(flight_time_s(length_m, UAV_SPEED_M_S), 3)
 
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     from ipp3d.viz.plot import plot_mission
 
-    plot_mission(
-        result, out / "mission.png", title=f"{args.planner} on {scenario.name or scenario_label}"
-    )
-    if animator is not None:
-        animator.save_gif(out / "mission.gif")
-    write_csv(out / "trajectory.csv", TRAJECTORY_COLUMNS, result.trajectory)
-    scenario.save(out / "scenario.json")
-    atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
-    write_json(out / "summary.json", summary)
+    with writing_output(out):
+        plot_mission(
+            result,
+            out / "mission.png",
+            title=f"{args.planner} on {scenario.name or scenario_label}",
+        )
+        if animator is not None:
+            animator.save_gif(out / "mission.gif")
+        write_csv(out / "trajectory.csv", TRAJECTORY_COLUMNS, result.trajectory)
+        scenario.save(out / "scenario.json")
+        atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
+        write_json(out / "summary.json", summary)
     print(
         f"{args.planner}: {summary['discovered_pct']:.1f}% of {summary['targets_total']} targets "
         f"found, budget {summary['budget_used']:.2f}/{summary['budget']:.2f}, "

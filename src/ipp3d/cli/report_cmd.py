@@ -10,7 +10,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the command."""
     p = sub.add_parser("report", help="combine benchmark folders into one table and figure")
     p.add_argument("folders", nargs="+", type=Path, help="benchmark output folders")
-    p.add_argument("--out", type=Path, required=True, help="folder for the combined report")
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="folder for the combined report (not one of the input folders)",
+    )
     p.set_defaults(run=run)
 
 

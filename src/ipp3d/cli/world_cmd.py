@@ -10,7 +10,9 @@ from ipp3d.cli.common import (
     add_config_args,
     load_mission_config,
     make_scenario,
+    prepare_out_file,
     seed_int,
+    writing_output,
 )
 from ipp3d.world.world import World
 
@@ -30,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
     config = load_mission_config(args)
     scenario = make_scenario(args.scenario, args.seed, config.orchard)
     World(scenario)
-    scenario.save(args.out)
+    prepare_out_file(args.out)
+    with writing_output(args.out):
+        scenario.save(args.out)
     parts = [f"{len(scenario.trees)} trees"]
     crowns = getattr(scenario, "crowns", ())
     if crowns:

@@ -8,11 +8,14 @@ sampling through the mission seed ``(world_seed, t)``.
 Each finished mission is appended to ``missions.csv`` as one line, flushed and synced, so
 a run killed at any moment loses at most the missions in flight (a partial last line is
 dropped on resume) and never duplicates one. Re-running in the same folder skips the
-missions already there.
+missions already there; a row that does not parse (edited by hand, say) is dropped with a
+warning and its mission runs again. One benchmark at a time holds a folder: a second one
+started in it fails at once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import functools
@@ -20,6 +23,7 @@ import io
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -31,10 +35,16 @@ from typing import Any
 import numpy as np
 
 from ipp3d._parent_watch import exit_with_parent
-from ipp3d.errors import ConfigError
+from ipp3d.errors import ConfigError, OutputError
 from ipp3d.io import atomic_write_text
 from ipp3d.mission.config import MissionConfig
 from ipp3d.planners.base import make_planner, planner_class
+from ipp3d.ray_connect import connect_ray
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: folders are not locked
+    fcntl = None  # type: ignore[assignment]
 
 DEFAULT_SEED0 = 1000
 """First test-world seed: training never uses seeds from here on."""
@@ -59,6 +69,14 @@ TIMING_COLUMNS = ("replan_ms_mean", "wall_s")
 """Columns that legitimately differ between runs of the same mission."""
 MAX_CRASHES = 2
 """A mission that kills its worker this many times is recorded as an error."""
+PROTOCOL_FILE = "protocol.json"
+MISSIONS_FILE = "missions.csv"
+LOCK_FILE = ".lock"
+"""Held (``flock``) by the benchmark running in a folder; released when it exits or dies."""
+SHARED_FIELDS = ("scenario", "budget", "seed0", "config")
+"""Protocol fields every ``protocol.json`` records besides ``planners``."""
+_INT_COLUMNS = ("targets_found", "targets_total", "steps", "collisions")
+_FLOAT_COLUMNS = ("discovered_pct", "budget_used", "replan_ms_mean", "wall_s")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,12 +255,132 @@ def warm_up() -> None:
     mission.step(int(np.flatnonzero(mission.graph.legal)[0]))
 
 
-# -- the results file --------------------------------------------------------------------
+# -- the folder format -------------------------------------------------------------------
+def read_protocol_file(path: Path) -> dict[str, Any]:
+    """A folder's ``protocol.json``, checked for the fields every benchmark records."""
+    try:
+        stored = json.loads(path.read_text())
+        dict(stored["planners"])
+        missing = [k for k in SHARED_FIELDS if k not in stored]
+        if not missing:
+            float(stored["budget"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, UnicodeDecodeError):
+        raise ConfigError(f"{path}: corrupt protocol file") from None
+    if missing:
+        raise ConfigError(f"{path}: corrupt protocol file (no {', '.join(missing)})")
+    return stored
+
+
+def _is_int(text: str) -> bool:
+    try:
+        int(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_finite(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
+def row_problem(row: dict[str, str], curve_points: int) -> str | None:
+    """Why ``row`` of ``missions.csv`` is unusable, or None if every field parses.
+
+    A failed mission (non-empty ``error``) only needs its identity; a finished one needs
+    its numbers and a discovery curve of ``curve_points`` values.
+    """
+    if not row["planner"]:
+        return "no planner"
+    for col in ("world_seed", "trial"):
+        if not _is_int(row[col]) or int(row[col]) < 0:
+            return f"{col} {row[col]!r} is not an integer >= 0"
+    if row["error"]:
+        return None
+    for col in _INT_COLUMNS:
+        if not _is_int(row[col]):
+            return f"{col} {row[col]!r} is not an integer"
+    for col in _FLOAT_COLUMNS:
+        if not _is_finite(row[col]):
+            return f"{col} {row[col]!r} is not a number"
+    curve = row["curve"].split(";")
+    if len(curve) != curve_points or not all(_is_finite(v) for v in curve):
+        return f"curve is not {curve_points} numbers"
+    return None
+
+
+@dataclasses.dataclass(frozen=True)
+class MissionRows:
+    """What :func:`read_missions` found in a ``missions.csv``."""
+
+    rows: list[dict[str, str]]
+    """The usable rows, first occurrence of each mission, in file order."""
+    lines: list[str]
+    """The header and the lines of ``rows``, as in the file."""
+    dropped: list[tuple[int, str]]
+    """Line number (the header is line 1) and reason of each unusable row."""
+    clean: bool
+    """The file holds exactly ``lines``: no partial last line, bad row or duplicate."""
+
+
+def read_missions(path: Path, curve_points: int) -> MissionRows:
+    """Read and check ``missions.csv``; ``curve_points``: length of every discovery curve.
+
+    Text after the last newline is a write in progress (or cut by a kill) and is ignored;
+    a row that does not parse is listed in ``dropped``; a repeated mission keeps its
+    first row.
+    """
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a missions.csv written by ipp3d benchmark") from None
+    lines = text.split("\n")
+    complete, tail = lines[:-1], lines[-1]
+    if not complete or complete[0].split(",") != list(MISSION_COLUMNS):
+        raise ConfigError(f"{path}: not a missions.csv written by ipp3d benchmark")
+    rows: list[dict[str, str]] = []
+    good = [complete[0]]
+    dropped: list[tuple[int, str]] = []
+    seen: set[tuple[str, int, int]] = set()
+    for number, line in enumerate(complete[1:], start=2):
+        try:
+            parsed = next(csv.reader([line], strict=True), [])
+        except csv.Error as exc:
+            dropped.append((number, f"not CSV: {exc}"))
+            continue
+        if len(parsed) != len(MISSION_COLUMNS):
+            dropped.append((number, f"{len(parsed)} fields instead of {len(MISSION_COLUMNS)}"))
+            continue
+        row = dict(zip(MISSION_COLUMNS, parsed, strict=True))
+        problem = row_problem(row, curve_points)
+        if problem is not None:
+            dropped.append((number, problem))
+            continue
+        key = (row["planner"], int(row["world_seed"]), int(row["trial"]))
+        if key in seen:
+            continue
+        seen.add(key)
+        rows.append(row)
+        good.append(line)
+    return MissionRows(rows, good, dropped, clean=not tail and len(good) == len(complete))
+
+
+def warn_dropped(path: Path, found: MissionRows, consequence: str) -> None:
+    """One warning line on stderr per unusable row of ``path``."""
+    for number, reason in found.dropped:
+        sys.stderr.write(
+            f"warning: {path}: line {number} is not a valid mission row ({reason}); {consequence}\n"
+        )
+
+
 class MissionLog:
     """Append-only ``missions.csv`` that survives being killed mid-write."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, curve_points: int) -> None:
         self.path = path
+        self.curve_points = curve_points
         self.rows: list[dict[str, str]] = []
         if path.exists():
             self._recover()
@@ -250,26 +388,12 @@ class MissionLog:
             atomic_write_text(path, ",".join(MISSION_COLUMNS) + "\n")
 
     def _recover(self) -> None:
-        text = self.path.read_text()
-        lines = text.split("\n")
-        complete, tail = lines[:-1], lines[-1]  # text after the last newline is partial
-        if not complete or complete[0].split(",") != list(MISSION_COLUMNS):
-            raise ConfigError(f"{self.path}: not a missions.csv written by this benchmark")
-        good = [complete[0]]
-        seen: set[tuple[str, str, str]] = set()
-        for line in complete[1:]:
-            parsed = next(csv.reader([line]), None)
-            if not parsed or len(parsed) != len(MISSION_COLUMNS):
-                continue
-            row = dict(zip(MISSION_COLUMNS, parsed, strict=True))
-            key = (row["planner"], row["world_seed"], row["trial"])
-            if key in seen:
-                continue
-            seen.add(key)
-            self.rows.append(row)
-            good.append(line)
-        if tail or len(good) != len(complete):
-            atomic_write_text(self.path, "\n".join(good) + "\n")
+        """Keep the usable rows; rewrite the file without a partial line or bad rows."""
+        found = read_missions(self.path, self.curve_points)
+        warn_dropped(self.path, found, "dropped, the mission runs again")
+        self.rows = found.rows
+        if not found.clean:
+            atomic_write_text(self.path, "\n".join(found.lines) + "\n")
 
     def done_keys(self) -> set[tuple[str, int, int]]:
         """Missions already recorded."""
@@ -286,6 +410,29 @@ class MissionLog:
             fh.flush()
             os.fsync(fh.fileno())
         self.rows.append({k: str(row.get(k, "")) for k in MISSION_COLUMNS})
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path) -> Iterator[None]:
+    """Hold ``out``'s lock file while the block runs; another holder is an OutputError.
+
+    The lock is an ``flock`` on :data:`LOCK_FILE`, so the operating system releases it
+    when the process exits, however it dies.
+    """
+    if fcntl is None:
+        yield
+        return
+    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputError(
+                f"another benchmark is running in {out}; wait for it or use another --out"
+            ) from None
+        yield
+    finally:
+        os.close(fd)
 
 
 # -- execution backends ------------------------------------------------------------------
@@ -344,15 +491,9 @@ def run_ray(
     specs: Sequence[MissionSpec], grid: tuple[float, ...], address: str, on_row: OnRow
 ) -> None:
     """Run missions as Ray tasks on the cluster at ``address`` (or an initialised Ray)."""
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--ray-address needs Ray: pip install 'ipp3d[ray]'") from None
-    if not ray.is_initialized():
-        try:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        except ConnectionError as exc:
-            raise ConfigError(f"--ray-address {address}: cannot connect to Ray ({exc})") from None
+    connect_ray(address)
+    import ray
+
     remote = ray.remote(num_cpus=1)(_ray_task)
     refs = {remote.remote(spec, grid): spec for spec in specs}
     while refs:
@@ -374,16 +515,12 @@ def _ray_task(spec: MissionSpec, grid: tuple[float, ...]) -> dict[str, Any]:
 
 # -- the whole benchmark -----------------------------------------------------------------
 def prepare_folder(protocol: Protocol, out: Path) -> MissionLog:
-    """Create or reopen a benchmark folder, refusing a different protocol."""
-    out.mkdir(parents=True, exist_ok=True)
-    proto_path = out / "protocol.json"
+    """Reopen (or start) a benchmark folder, refusing a different protocol."""
+    proto_path = out / PROTOCOL_FILE
     fingerprint = json.loads(json.dumps(protocol.fingerprint()))  # as stored: plain JSON
     if proto_path.exists():
-        try:
-            stored = json.loads(proto_path.read_text())
-            stored_planners = dict(stored["planners"])
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-            raise ConfigError(f"{proto_path}: corrupt protocol file") from None
+        stored = read_protocol_file(proto_path)
+        stored_planners = dict(stored["planners"])
         diff = sorted(k for k in fingerprint if k != "planners" and stored.get(k) != fingerprint[k])
         diff += [
             f"{name} options"
@@ -400,7 +537,7 @@ def prepare_folder(protocol: Protocol, out: Path) -> MissionLog:
             atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
     else:
         atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
-    return MissionLog(out / "missions.csv")
+    return MissionLog(out / MISSIONS_FILE, len(protocol.curve_grid()))
 
 
 def run_benchmark(
@@ -410,7 +547,18 @@ def run_benchmark(
     ray_address: str | None = None,
     progress: bool = True,
 ) -> list[dict[str, str]]:
-    """Run (or resume) the protocol in ``out``; returns the rows of the protocol."""
+    """Run (or resume) the protocol in ``out``; returns the rows of the protocol.
+
+    The folder is locked for the whole run: a second benchmark in it is an OutputError.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out):
+        return _run_locked(protocol, out, workers, ray_address, progress)
+
+
+def _run_locked(
+    protocol: Protocol, out: Path, workers: int, ray_address: str | None, progress: bool
+) -> list[dict[str, str]]:
     from tqdm import tqdm
 
     from ipp3d.evaluation.report import write_reports

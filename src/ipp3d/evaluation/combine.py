@@ -9,14 +9,21 @@ trials per planner, best first), ``curves.csv`` and ``curves.png``.
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from pathlib import Path
 from typing import Any
 
+from ipp3d.cli.common import prepare_out_dir, writing_output
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import MISSION_COLUMNS, curve_grid
+from ipp3d.evaluation.benchmark import (
+    MISSIONS_FILE,
+    PROTOCOL_FILE,
+    SHARED_FIELDS,
+    curve_grid,
+    read_missions,
+    read_protocol_file,
+    warn_dropped,
+)
 from ipp3d.evaluation.report import (
     CURVE_COLUMNS,
     curves,
@@ -27,37 +34,34 @@ from ipp3d.evaluation.report import (
 )
 from ipp3d.io import atomic_write_text, write_csv, write_json
 
-SHARED_FIELDS = ("scenario", "budget", "seed0", "config")
-"""Protocol fields that must agree between combined folders."""
-
 
 def read_folder(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    """A benchmark folder's protocol and complete mission rows (read only)."""
+    """A benchmark folder's protocol and usable mission rows (read only).
+
+    Rows that do not parse are skipped with a warning line each on stderr, exactly the
+    rows a resumed benchmark would drop and run again.
+    """
     folder = Path(folder)
-    proto_path, rows_path = folder / "protocol.json", folder / "missions.csv"
+    proto_path, rows_path = folder / PROTOCOL_FILE, folder / MISSIONS_FILE
     if not proto_path.is_file() or not rows_path.is_file():
         raise ConfigError(f"{folder}: not a benchmark folder (no protocol.json / missions.csv)")
-    try:
-        protocol = json.loads(proto_path.read_text())
-        dict(protocol["planners"])
-        missing = [k for k in SHARED_FIELDS if k not in protocol]
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-        raise ConfigError(f"{proto_path}: corrupt protocol file") from None
-    if missing:
-        raise ConfigError(f"{proto_path}: corrupt protocol file (no {', '.join(missing)})")
-    with rows_path.open(newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header != list(MISSION_COLUMNS):
-            raise ConfigError(f"{rows_path}: not a missions.csv written by ipp3d benchmark")
-        rows = [dict(zip(header, r, strict=True)) for r in reader if len(r) == len(header)]
-    return protocol, rows
+    protocol = read_protocol_file(proto_path)
+    found = read_missions(rows_path, len(curve_grid(float(protocol["budget"]))))
+    warn_dropped(rows_path, found, "skipped (a resumed benchmark runs it again)")
+    return protocol, found.rows
 
 
 def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
     """Merge ``folders`` into one report under ``out``; returns the summary."""
     if not folders:
         raise ConfigError("give at least one benchmark folder")
+    out = Path(out)
+    for folder in folders:
+        if out.resolve() == Path(folder).resolve():
+            raise ConfigError(
+                f"--out {out} is the input folder {folder}; its own reports would be "
+                "overwritten, give another folder"
+            )
     read = [(Path(f), *read_folder(f)) for f in folders]
     first_dir, first, _ = read[0]
     owner: dict[str, Path] = {}
@@ -83,13 +87,13 @@ def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
     summary = {n: summary[n] for n in order}
     budget = float(first["budget"])
     grid = curve_grid(budget)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "summary.json", summary)
-    atomic_write_text(out / "table.md", _table(summary, read, first))
-    curve_rows = curves(rows, tuple(order), grid)
-    write_csv(out / "curves.csv", CURVE_COLUMNS, curve_rows)
-    plot_curves(curve_rows, out / "curves.png", f"{first['scenario']}: budget {budget:g}")
+    prepare_out_dir(out)
+    with writing_output(out):
+        write_json(out / "summary.json", summary)
+        atomic_write_text(out / "table.md", _table(summary, read, first))
+        curve_rows = curves(rows, tuple(order), grid)
+        write_csv(out / "curves.csv", CURVE_COLUMNS, curve_rows)
+        plot_curves(curve_rows, out / "curves.png", f"{first['scenario']}: budget {budget:g}")
     return summary
 
 
