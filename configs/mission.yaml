@@ -35,7 +35,7 @@ sensor:
   fov_h_deg: 90.0
   fov_v_deg: 90.0
   max_range: 0.24
-  rays_per_axis: 48
+  rays_per_axis: null  # derived from the resolution: 48 at resolution 50
   occlusion: true
 gp:
   length_scale: 0.5

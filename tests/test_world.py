@@ -72,8 +72,8 @@ def test_spec_example_loads(tmp_path):
     tx, ty, tz = world.target_voxels[0]
     assert (tx, ty, tz) == (23, 25, 20)
     assert world.labels[tx, ty, tz] == TARGET
-    assert world.target_index[tx, ty, tz] == 0
-    assert np.count_nonzero(world.target_index >= 0) == 1
+    assert world.targets_at((tx, ty, tz)).tolist() == [0]
+    assert np.count_nonzero(world.labels == TARGET) == 1
     # tree: x, y in voxels 24..26, z in 0..39; obstacle: x 10..12, y 10..29, z 0..24
     assert np.all(world.labels[24:27, 24:27, 0:40] == OCCUPIED)
     assert world.labels[24, 24, 40] == FREE
@@ -280,12 +280,15 @@ def test_start_next_to_tree_is_fine():
 def test_two_targets_in_one_voxel():
     data = _example()
     data["targets"] = [[0.1, 0.1, 0.1], [0.47, 0.5, 0.4], [0.471, 0.505, 0.41]]
-    scenario = Scenario.from_dict(data)
-    with pytest.raises(ScenarioError, match=r"targets\[1\] and targets\[2\]"):
-        World(scenario)
-    # neighbouring voxels are fine
+    world = World(Scenario.from_dict(data))
+    assert world.n_targets == 3  # both fruit in the shared voxel count
+    assert world.targets_at(world.target_voxels[1]).tolist() == [1, 2]
+    assert np.count_nonzero(world.labels == TARGET) == 2
+    # neighbouring voxels are separate
     data["targets"] = [[0.47, 0.5, 0.4], [0.47, 0.5, 0.42]]
-    assert World(Scenario.from_dict(data)).n_targets == 2
+    world = World(Scenario.from_dict(data))
+    assert world.n_targets == 2
+    assert world.targets_at(world.target_voxels[0]).tolist() == [0]
 
 
 # -- generated orchards ------------------------------------------------------------------

@@ -11,8 +11,18 @@ import numpy as np
 from ipp3d.config import Config, require
 from ipp3d.sensing.raycast import cast_rays
 from ipp3d.world.pose import Pose
-from ipp3d.world.voxels import FREE
+from ipp3d.world.voxels import FREE, TARGET
 from ipp3d.world.world import World
+
+MIN_RAYS_PER_AXIS = 2
+"""Fewest rays per image axis (one at each edge of the field of view)."""
+MAX_RAYS_PER_AXIS = 512
+"""Most rays per image axis, explicit or derived (512 x 512 rays per shot)."""
+RAY_CELL_VOXELS = 0.5
+"""Derived ray density: each ray's share of the image at full range is at most this many
+voxels wide, so a voxel at the end of the range is crossed by about two rays per axis."""
+_ROUND_TOL = 1e-9
+"""Slack when rounding the derived ray count up (float noise must not add a ray)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,8 +35,9 @@ class SensorConfig(Config):
     """Vertical field of view in degrees (pitch is 0: the camera looks level)."""
     max_range: float = 0.24
     """Detection range in workspace units (24 % of the workspace size)."""
-    rays_per_axis: int = 48
-    """Rays per image axis; 48 keeps ray spacing under a voxel out to full range."""
+    rays_per_axis: int | None = None
+    """Rays per image axis; ``None`` derives it from the grid resolution, the field of
+    view and the range (:meth:`rays_for`): 48 at resolution 50 with the default view."""
     occlusion: bool = True
     """Rays stop at the first occupied voxel. ``False`` sees through everything within
     range and field of view, like the reference implementation."""
@@ -35,7 +46,27 @@ class SensorConfig(Config):
         require(0 < self.fov_h_deg < 180, "fov_h_deg must be in (0, 180)")
         require(0 < self.fov_v_deg < 180, "fov_v_deg must be in (0, 180)")
         require(0 < self.max_range <= 2.0, "max_range must be in (0, 2]")
-        require(2 <= self.rays_per_axis <= 512, "rays_per_axis must be in [2, 512]")
+        require(
+            self.rays_per_axis is None
+            or MIN_RAYS_PER_AXIS <= self.rays_per_axis <= MAX_RAYS_PER_AXIS,
+            f"rays_per_axis must be null or in [{MIN_RAYS_PER_AXIS}, {MAX_RAYS_PER_AXIS}]",
+        )
+
+    def rays_for(self, resolution: int) -> int:
+        """Rays per image axis on a grid of ``resolution`` voxels per axis.
+
+        An explicit ``rays_per_axis`` is returned as it is. Otherwise the image at full
+        range, ``2 * max_range * tan(fov / 2)`` wide along its wider axis, is split so that
+        each ray's share is at most :data:`RAY_CELL_VOXELS` of a voxel: targets between
+        rays are not missed when the grid is finer. Resolution 50, 90 degrees and range
+        0.24 give 48. Capped at :data:`MAX_RAYS_PER_AXIS`.
+        """
+        if self.rays_per_axis is not None:
+            return self.rays_per_axis
+        half = math.radians(max(self.fov_h_deg, self.fov_v_deg)) / 2
+        width_voxels = 2.0 * self.max_range * math.tan(half) * resolution
+        n = math.ceil(width_voxels / RAY_CELL_VOXELS - _ROUND_TOL)
+        return min(max(n, MIN_RAYS_PER_AXIS), MAX_RAYS_PER_AXIS)
 
 
 class Observation(NamedTuple):
@@ -48,12 +79,16 @@ class Observation(NamedTuple):
 
 
 class Camera:
-    """Ray-casting camera bound to a true world; writes what it sees into a belief grid."""
+    """Ray-casting camera bound to a true world; writes what it sees into a belief grid.
+
+    ``rays_per_axis`` is the ray count in use, :meth:`SensorConfig.rays_for` of the world's
+    resolution; the ray directions are computed once here, not per shot.
+    """
 
     def __init__(self, config: SensorConfig, world: World) -> None:
         self.config = config
         self.world = world
-        n = config.rays_per_axis
+        n = self.rays_per_axis = config.rays_for(world.resolution)
         u = np.linspace(-1.0, 1.0, n) * math.tan(math.radians(config.fov_h_deg) / 2)
         v = np.linspace(-1.0, 1.0, n) * math.tan(math.radians(config.fov_v_deg) / 2)
         uu, vv = np.meshgrid(u, v, indexing="ij")
@@ -61,7 +96,7 @@ class Camera:
         local = np.stack([np.ones_like(uu), uu, vv], axis=-1).reshape(-1, 3)
         self._local = local / np.linalg.norm(local, axis=1, keepdims=True)
         self._dirs = np.empty_like(self._local)
-        self._stamp = np.zeros(max(world.n_targets, 1), dtype=np.int64)
+        self._stamp = np.zeros(max(len(world.slot_keys), 1), dtype=np.int64)
         self._hits = np.empty(max(world.n_targets, 1), dtype=np.int64)
         self._shots = 0
 
@@ -82,15 +117,19 @@ class Camera:
         """Take one shot from ``pose``: update ``belief`` in place, return the targets seen."""
         self._shots += 1
         dirs = self.ray_directions(pose.yaw)
+        world = self.world
         n = cast_rays(
-            self.world.labels,
-            self.world.target_index,
+            world.labels,
+            world.slot_keys,
+            world.slot_start,
+            world.slot_targets,
             belief,
             np.array((pose.x, pose.y, pose.z)),
             dirs,
             self.config.max_range,
             self.config.occlusion,
             FREE,
+            TARGET,
             self._stamp,
             self._shots,
             self._hits,

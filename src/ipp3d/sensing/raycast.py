@@ -4,7 +4,7 @@ Each ray walks the grid voxel by voxel (Amanatides & Woo) from the camera centre
 the maximum range. Every voxel it passes is copied from the true grid into the belief
 grid; with occlusion the ray stops at the first non-free voxel (tree, obstacle or
 target), without occlusion it carries on to full range. Targets hit are reported once
-per call.
+per call; a voxel holding several targets reports all of them.
 """
 
 from __future__ import annotations
@@ -16,23 +16,45 @@ _INF = 1e30
 
 
 @numba.njit(cache=True, nogil=True)
+def _slot_of(keys: np.ndarray, key: int) -> int:
+    """Index of ``key`` in the sorted array ``keys``, or -1 when it is absent."""
+    lo = 0
+    hi = keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < keys.shape[0] and keys[lo] == key:
+        return lo
+    return -1
+
+
+@numba.njit(cache=True, nogil=True)
 def cast_rays(
     labels: np.ndarray,
-    target_index: np.ndarray,
+    slot_keys: np.ndarray,
+    slot_start: np.ndarray,
+    slot_targets: np.ndarray,
     belief: np.ndarray,
     origin: np.ndarray,
     dirs: np.ndarray,
     max_range: float,
     occlusion: bool,
     free: int,
+    target: int,
     stamp: np.ndarray,
     stamp_value: int,
     hits_out: np.ndarray,
 ) -> int:
     """Cast ``dirs`` (``M x 3`` unit vectors) from ``origin``; return the number of targets seen.
 
-    ``belief`` is updated in place. Seen target ids are written to ``hits_out``; ``stamp``
-    (one int64 per target) deduplicates them within this call using ``stamp_value``.
+    ``belief`` is updated in place. A ``target`` voxel's targets are looked up in the
+    world's slot table (``slot_keys`` sorted flat voxel indices, ``slot_targets[
+    slot_start[s]:slot_start[s + 1]]`` the ids of slot ``s``); all of them are seen
+    together. Seen ids are written to ``hits_out`` (room for every target); ``stamp``
+    (one int64 per slot) deduplicates voxels within this call using ``stamp_value``.
     """
     res = labels.shape[0]
     ox = origin[0] * res
@@ -61,11 +83,13 @@ def cast_rays(
             lab = labels[ix, iy, iz]
             belief[ix, iy, iz] = lab
             if lab != free:
-                tid = target_index[ix, iy, iz]
-                if tid >= 0 and stamp[tid] != stamp_value:
-                    stamp[tid] = stamp_value
-                    hits_out[n_hits] = tid
-                    n_hits += 1
+                if lab == target:
+                    s = _slot_of(slot_keys, (ix * res + iy) * res + iz)
+                    if s >= 0 and stamp[s] != stamp_value:
+                        stamp[s] = stamp_value
+                        for k in range(slot_start[s], slot_start[s + 1]):
+                            hits_out[n_hits] = slot_targets[k]
+                            n_hits += 1
                 if occlusion:
                     break
             if tmx <= tmy and tmx <= tmz:

@@ -20,6 +20,10 @@ A crown covers the voxels whose centres lie inside the axis-aligned ellipsoid
 ``sum(((p - center) / radii) ** 2) <= 1`` (at least the voxel holding its centre). Its
 centre must lie in the unit cube and its radii must be > 0. Scenarios without crowns
 save exactly as before (the key is written only when there are crowns).
+
+Several targets may share a voxel (each counts, and seeing the voxel sees them all); a
+target whose voxel lies inside a tree, obstacle or crown is refused, as no ray reaches it.
+Files must be UTF-8 text.
 """
 
 from __future__ import annotations
@@ -39,6 +43,9 @@ from ipp3d.world.pose import Pose
 
 MAX_RESOLUTION = 512
 """Largest accepted grid resolution (voxels per axis)."""
+
+_MAX_SHOWN = 60
+"""Longest value representation quoted in an error message."""
 
 _TOP_KEYS = {
     "resolution",
@@ -137,10 +144,11 @@ class Scenario:
         """Parse and validate a mapping in the scenario file format."""
         if not isinstance(data, dict):
             raise ScenarioError(f"{source}: expected a mapping at the top level")
-        unknown = sorted(set(data) - _TOP_KEYS)
+        unknown = sorted(set(data) - _TOP_KEYS, key=str)  # YAML keys need not be strings
         if unknown:
             raise ScenarioError(
-                f"{source}: unknown key {unknown[0]!r} (known: {', '.join(sorted(_TOP_KEYS))})"
+                f"{source}: unknown key {_brief(unknown[0])} "
+                f"(known: {', '.join(sorted(_TOP_KEYS))})"
             )
         for key in ("resolution", "expected_targets", "start"):
             if key not in data:
@@ -148,7 +156,8 @@ class Scenario:
         res = data["resolution"]
         if isinstance(res, bool) or not isinstance(res, int) or not 4 <= res <= MAX_RESOLUTION:
             raise ScenarioError(
-                f"{source}: resolution must be an integer in [4, {MAX_RESOLUTION}], got {res!r}"
+                f"{source}: resolution must be an integer in [4, {MAX_RESOLUTION}], "
+                f"got {_brief(res)}"
             )
         expected = _number(data["expected_targets"], f"{source}: expected_targets")
         if expected <= 0:
@@ -235,9 +244,13 @@ class Scenario:
         """Load a ``.json``, ``.yaml`` or ``.yml`` scenario file."""
         path = Path(path)
         try:
-            text = path.read_text()
+            raw = path.read_bytes()
         except OSError as exc:
             raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ScenarioError(f"{path}: not UTF-8 text") from None
         try:
             if path.suffix.lower() in (".yaml", ".yml"):
                 data = yaml.safe_load(text)
@@ -245,7 +258,11 @@ class Scenario:
                 data = json.loads(text)
             else:
                 raise ScenarioError(f"{path}: scenario files must end in .json, .yaml or .yml")
-        except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        except ScenarioError:
+            raise
+        except (ValueError, yaml.YAMLError) as exc:
+            # ValueError covers json.JSONDecodeError and integer literals longer than
+            # Python's int/str conversion limit
             first = str(exc).splitlines()[0]
             raise ScenarioError(f"{path}: not valid {path.suffix[1:].upper()} ({first})") from None
         return cls.from_dict(data, source=str(path))
@@ -263,7 +280,11 @@ class Scenario:
 
     # -- validation ----------------------------------------------------------------------
     def validate(self, source: str = "scenario") -> None:
-        """Check geometric consistency: everything inside the unit cube."""
+        """Check geometric consistency: all inside the unit cube, no target inside a solid.
+
+        A target whose voxel belongs to a tree, obstacle or crown could never be seen
+        (rays stop at the solid's surface), so it is refused rather than silently counted.
+        """
         for i, p in enumerate(self.targets):
             if not np.all((p >= 0.0) & (p <= 1.0)):
                 raise ScenarioError(f"{source}: targets[{i}] {p.tolist()} lies outside [0, 1]^3")
@@ -283,6 +304,12 @@ class Scenario:
                 raise ScenarioError(
                     f"{source}: crowns[{i}] centre {list(c.center)} lies outside [0, 1]^3"
                 )
+        # imported here: the world module builds on this one
+        from ipp3d.world.world import buried_message, buried_target
+
+        found = buried_target(self)
+        if found is not None:
+            raise ScenarioError(f"{source}: {buried_message(self, *found)}")
 
     @property
     def voxel_size(self) -> float:
@@ -291,14 +318,34 @@ class Scenario:
 
 
 def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
-    return float(value)
+    """``value`` as a finite float; integers too large for a float are refused too."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(f"{where}: expected a finite number, got {_brief(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not math.isfinite(number):
+        raise ScenarioError(f"{where}: expected a finite number, got {_brief(value)}")
+    return number
+
+
+def _brief(value: Any) -> str:
+    """``repr(value)`` cut to a readable length for error messages (huge literals)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        digits = int(value.bit_length() * math.log10(2)) + 1
+        if digits > _MAX_SHOWN:
+            return f"an integer of about {digits} digits"
+    try:
+        text = repr(value)
+    except ValueError:  # holds an integer beyond Python's int/str conversion limit
+        return f"a {type(value).__name__} too large to show"
+    return text if len(text) <= _MAX_SHOWN else text[: _MAX_SHOWN - 3] + "..."
 
 
 def _vector(value: Any, n: int, where: str) -> list[float]:
     if not isinstance(value, list | tuple) or len(value) != n:
-        raise ScenarioError(f"{where}: expected a list of {n} numbers, got {value!r}")
+        raise ScenarioError(f"{where}: expected a list of {n} numbers, got {_brief(value)}")
     return [_number(v, where) for v in value]
 
 
@@ -310,10 +357,10 @@ def _list(value: Any, where: str) -> list[Any]:
 
 def _keys(value: Any, required: set[str], where: str) -> None:
     if not isinstance(value, dict):
-        raise ScenarioError(f"{where}: expected a mapping, got {value!r}")
+        raise ScenarioError(f"{where}: expected a mapping, got {_brief(value)}")
     missing = sorted(required - set(value))
     if missing:
         raise ScenarioError(f"{where}: missing key {missing[0]!r}")
-    extra = sorted(set(value) - required)
+    extra = sorted(set(value) - required, key=str)
     if extra:
-        raise ScenarioError(f"{where}: unknown key {extra[0]!r}")
+        raise ScenarioError(f"{where}: unknown key {_brief(extra[0])}")

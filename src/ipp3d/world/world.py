@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ipp3d.errors import ScenarioError
-from ipp3d.world.scenario import Crown, Scenario, Tree
+from ipp3d.world.scenario import Crown, Obstacle, Scenario, Tree
 from ipp3d.world.voxels import FREE, OCCUPIED, TARGET, box_slices, voxel_index
 
 Region = tuple[tuple[slice, slice, slice], np.ndarray]
@@ -21,16 +21,28 @@ FACE_OFFSETS = np.array(
 )
 """The six face neighbours of a voxel."""
 
+_NO_OWNER = -1
+"""Owner code of a target voxel outside every solid."""
+
 
 class World:
-    """Ground-truth occupancy (``labels``) and target lookup (``target_index``).
+    """Ground-truth occupancy (``labels``) and the target lookup of each TARGET voxel.
+
+    Several targets may share a voxel (fruit hang closer together than a voxel is wide);
+    the voxel is then one TARGET voxel and seeing it sees all of its targets. The lookup
+    is a compressed table over the distinct target voxels, sorted by flat voxel index
+    ``(i * R + j) * R + k``: slot ``s`` holds voxel ``slot_keys[s]`` and the targets
+    ``slot_targets[slot_start[s]:slot_start[s + 1]]`` (ascending ids). It costs memory
+    per target, not per voxel, and a ray finds a voxel's slot by binary search.
 
     Attributes:
         scenario: the description this grid was built from.
         resolution: voxels per axis ``R``.
         labels: ``R x R x R`` uint8 of FREE / OCCUPIED / TARGET.
-        target_index: ``R x R x R`` int32, the target id in each TARGET voxel, else -1.
         targets: ``N x 3`` target positions; ``target_voxels``: their voxel indices.
+        slot_keys: sorted int64 flat indices of the distinct target voxels.
+        slot_start: int64 offsets (``len(slot_keys) + 1``) into ``slot_targets``.
+        slot_targets: int64 target ids grouped by voxel.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -45,18 +57,20 @@ class World:
             region, mask = crown_region(crown, res)
             labels[region][mask] = OCCUPIED
         self.targets = scenario.targets
-        self.target_voxels = voxel_index(self.targets, res)
-        target_index = np.full((res, res, res), -1, dtype=np.int32)
-        for i, (a, b, c) in enumerate(self.target_voxels):
-            if target_index[a, b, c] >= 0:
-                raise ScenarioError(
-                    f"targets[{target_index[a, b, c]}] and targets[{i}] fall in the same voxel "
-                    f"({a}, {b}, {c}); at most one target per voxel"
-                )
-            target_index[a, b, c] = i
-            labels[a, b, c] = TARGET
+        voxels = self.target_voxels = voxel_index(self.targets, res)
+        a, b, c = voxels[:, 0], voxels[:, 1], voxels[:, 2]
+        buried = np.flatnonzero(labels[a, b, c] != FREE)
+        if buried.size:
+            found = buried_target(scenario) or (int(buried[0]), "a tree or obstacle")
+            raise ScenarioError(buried_message(scenario, *found))
+        labels[a, b, c] = TARGET
+        flat = flat_voxel_index(voxels, res)
+        order = np.argsort(flat, kind="stable")
+        keys, first = np.unique(flat[order], return_index=True)
+        self.slot_keys = keys.astype(np.int64)
+        self.slot_start = np.append(first, len(order)).astype(np.int64)
+        self.slot_targets = order.astype(np.int64)
         self.labels = labels
-        self.target_index = target_index
         start_voxel = tuple(voxel_index(scenario.start.position, res))
         if labels[start_voxel] != FREE:
             raise ScenarioError(
@@ -65,12 +79,74 @@ class World:
 
     @property
     def n_targets(self) -> int:
-        """Number of targets in the world."""
+        """Number of targets in the world (every target counts, shared voxels too)."""
         return len(self.targets)
+
+    def targets_at(self, voxel: tuple[int, int, int] | np.ndarray) -> np.ndarray:
+        """Ids of the targets in ``voxel`` (ascending int64; empty for a non-target voxel)."""
+        key = int(flat_voxel_index(np.asarray(voxel, dtype=np.int64), self.resolution))
+        s = int(np.searchsorted(self.slot_keys, key))
+        if s == len(self.slot_keys) or self.slot_keys[s] != key:
+            return np.zeros(0, dtype=np.int64)
+        return self.slot_targets[self.slot_start[s] : self.slot_start[s + 1]].copy()
 
     def occupied_mask(self) -> np.ndarray:
         """Boolean grid of voxels that block flight (trees, obstacles, targets)."""
         return self.labels != FREE
+
+
+def flat_voxel_index(voxels: np.ndarray, resolution: int) -> np.ndarray:
+    """Row-major flat index ``(i * R + j) * R + k`` of voxel indices (``... x 3``)."""
+    v = np.asarray(voxels, dtype=np.int64)
+    return (v[..., 0] * resolution + v[..., 1]) * resolution + v[..., 2]
+
+
+def buried_target(scenario: Scenario) -> tuple[int, str] | None:
+    """The first target whose voxel lies in a tree, obstacle or crown, and that solid.
+
+    Returns ``(target index, "trees[j]" | "obstacles[j]" | "crowns[j]")`` or ``None``. Such
+    a target could never be seen (rays stop at the solid's surface), so scenarios holding
+    one are refused. Uses the same rasterisation as :class:`World`, solid by solid over
+    the target voxels only (no full grid).
+    """
+    if len(scenario.targets) == 0:
+        return None
+    res = scenario.resolution
+    voxels = voxel_index(scenario.targets, res)
+    owner = np.full(len(voxels), _NO_OWNER, dtype=np.int64)
+    names: list[str] = []
+    solids: list[tuple[str, tuple[Tree | Obstacle | Crown, ...]]] = [
+        ("trees", scenario.trees),
+        ("obstacles", scenario.obstacles),
+        ("crowns", scenario.crowns),
+    ]
+    for field_name, group in solids:
+        for j, solid in enumerate(group):
+            inside = _region_contains(solid_region(solid, res), voxels)
+            owner[inside & (owner == _NO_OWNER)] = len(names)
+            names.append(f"{field_name}[{j}]")
+    hit = np.flatnonzero(owner != _NO_OWNER)
+    if not hit.size:
+        return None
+    return int(hit[0]), names[int(owner[hit[0]])]
+
+
+def _region_contains(region: Region, voxels: np.ndarray) -> np.ndarray:
+    """Which of the voxel indices (``n x 3``) a region's mask covers."""
+    slices, mask = region
+    lo = np.array([s.start for s in slices], dtype=np.int64)
+    local = voxels - lo
+    inside = np.all((local >= 0) & (local < np.array(mask.shape)), axis=1)
+    out = np.zeros(len(voxels), dtype=np.bool_)
+    rows = local[inside]
+    out[inside] = mask[rows[:, 0], rows[:, 1], rows[:, 2]]
+    return out
+
+
+def buried_message(scenario: Scenario, i: int, solid: str) -> str:
+    """The one-line error for target ``i`` inside ``solid`` (see :func:`buried_target`)."""
+    p = [float(v) for v in scenario.targets[i]]
+    return f"targets[{i}] {p} lies inside {solid}, where no camera can see it"
 
 
 def crown_region(crown: Crown, resolution: int) -> Region:
@@ -99,8 +175,8 @@ def crown_region(crown: Crown, resolution: int) -> Region:
     return region, inside
 
 
-def solid_region(solid: Tree | Crown, resolution: int) -> Region:
-    """The voxels of a tree box or a crown as a block and a mask (see :func:`crown_region`)."""
+def solid_region(solid: Tree | Obstacle | Crown, resolution: int) -> Region:
+    """The voxels of a tree, obstacle or crown as a block and a mask (see :func:`crown_region`)."""
     if isinstance(solid, Crown):
         return crown_region(solid, resolution)
     region = box_slices(*solid.box, resolution)
