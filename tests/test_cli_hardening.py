@@ -233,3 +233,26 @@ def test_read_only_out_even_where_permissions_are_not_enforced(
     monkeypatch.setattr(mission_cmd, "run_mission", refuse)
     assert run_cli(["mission", "--budget", str(BUDGET), "--out", str(tmp_path / "o")]) == 2
     assert "cannot write there (Permission denied)" in one_error_line(capsys)
+
+
+@pytest.mark.parametrize("raw", ["1" * 5000, "[" * 5000])
+def test_hostile_planner_option_values_are_one_line_errors(tmp_path, capsys, raw):
+    code = main(
+        [
+            "mission",
+            "--planner",
+            "greedy",
+            "--seed",
+            "0",
+            "--budget",
+            "0.3",
+            "--out",
+            str(tmp_path / "o"),
+            "--planner-option",
+            f"beta={raw}",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "planner option" in err
+    assert "Traceback" not in err

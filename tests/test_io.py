@@ -47,3 +47,12 @@ def test_no_temporary_file_is_left_behind(tmp_path: Path) -> None:
     os.umask(0o022)
     atomic_write_bytes(tmp_path / "a.bin", b"x")
     assert [p.name for p in tmp_path.iterdir()] == ["a.bin"]
+
+
+def test_a_name_at_the_length_limit_can_be_written(tmp_path):
+    from ipp3d.io import atomic_write_text
+
+    name = "r" * 250 + ".json"  # 255 bytes: the longest valid name
+    atomic_write_text(tmp_path / name, "{}\n")
+    assert (tmp_path / name).read_text() == "{}\n"
+    assert [p.name for p in tmp_path.iterdir()] == [name]

@@ -22,6 +22,10 @@ _NEW_FILE_MODE = 0o666
 """Mode requested for a new regular file before the umask is applied (as ``open`` does)."""
 
 
+_TEMP_NAME_CHARS = 64
+"""Characters of the target's name kept in its temporary file's name."""
+
+
 def _umask() -> int:
     # os.umask can only be read by setting it; restore it at once.
     mask = os.umask(0o022)
@@ -33,7 +37,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder and rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # the temporary name must stay a valid name when the target's is near the limit
+    prefix = f".{path.name[:_TEMP_NAME_CHARS]}."
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, _NEW_FILE_MODE & ~_umask())
         with os.fdopen(fd, "wb") as fh:

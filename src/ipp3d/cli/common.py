@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from ipp3d.config import yaml_error_line
+from ipp3d.config import parse_yaml, yaml_error_line
 from ipp3d.errors import ConfigError, Ipp3dError, OutputError
 from ipp3d.mission.config import MissionConfig
 from ipp3d.world.generate import OrchardConfig, grid_orchard, random_orchard
@@ -130,11 +130,13 @@ def load_mission_config_with_budget(args: argparse.Namespace) -> MissionConfig:
 def parse_option_value(item: str, raw: str) -> Any:
     """The YAML value of the planner option ``item`` (``KEY=VALUE``)."""
     try:
-        return yaml.safe_load(raw)
+        return parse_yaml(raw)
     except yaml.YAMLError as exc:
         raise ConfigError(
             f"planner option {item!r}: value is not valid YAML ({yaml_error_line(exc)})"
         ) from None
+    except ConfigError as exc:
+        raise ConfigError(f"planner option {item!r}: {exc}") from None
 
 
 WRITE_CHECK_PREFIX = ".ipp3d-write-check-"

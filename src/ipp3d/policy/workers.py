@@ -161,8 +161,9 @@ class RayBackend:
     ) -> None:
         import ray
 
-        if not ray.is_initialized():
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        from ipp3d.ray_connect import connect_ray
+
+        connect_ray(address)
         self._ray = ray
         actor = ray.remote(num_cpus=1)(RolloutWorker)
         self.n_workers = n_workers
