@@ -71,7 +71,7 @@ def test_plot_mission_overwrites_atomically(recorded, tmp_path: Path) -> None:
 def test_plot_mission_with_obstacles_and_metric_scale(tmp_path: Path) -> None:
     scenario = dataclasses.replace(
         random_orchard(3),
-        obstacles=(Obstacle((0.3, 0.05, 0.0), (0.7, 0.1, 0.5)),),
+        obstacles=(Obstacle((0.3, 0.05, 0.0), (0.5, 0.1, 0.5)),),
         metric_scale=(40.0, 40.0, 10.0),
     )
     world = World(scenario)
