@@ -53,11 +53,18 @@ def test_resume_with_another_network_is_a_clear_error(
 ) -> None:
     out = tmp_path / "run"
     assert main(["train", "--out", str(out), "--total-steps", "1", *TINY]) == 0
-    code = main(
-        ["train", "--out", str(out), "--total-steps", "50", "--resume", *TINY,
-         "--set", "policy.embed_dim=32"]
-    )  # fmt: skip
-    assert code == 2
+    again = ["train", "--out", str(out), "--total-steps", "50", "--resume", *TINY,
+             "--set", "policy.embed_dim=32"]  # fmt: skip
+    assert main(again) == 2  # the run's own config.yaml says 16
+    err = capsys.readouterr().err
+    assert "policy.embed_dim=16 in the run, 32 requested" in err
+    # without config.yaml (--config then required) the checkpoint itself is checked
+    (out / "config.yaml").unlink()
+    assert main(again) == 2
+    assert "config.yaml is missing; pass --config" in capsys.readouterr().err
+    config = tmp_path / "other.yaml"
+    config.write_text("policy: {embed_dim: 32, n_heads: 2, ff_dim: 32}\n")
+    assert main([*again, "--config", str(config)]) == 2
     err = capsys.readouterr().err
     assert "does not match the configured network" in err
     assert "embed_dim=16 in the checkpoint, 32 configured" in err

@@ -1,4 +1,4 @@
-"""The ``ipp3d`` command line: mission, train, benchmark, report, world and planners.
+"""The ``ipp3d`` command line: mission, train, validate, benchmark, report, world, planners.
 
 Errors caused by the user (bad arguments, files or config values) print one line,
 ``ipp3d: error: ...``, and exit with code 2; nothing is left half-written.
@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
         planners_cmd,
         report_cmd,
         train_cmd,
+        validate_cmd,
         world_cmd,
     )
 
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     mission_cmd.add_parser(sub)
     train_cmd.add_parser(sub)
+    validate_cmd.add_parser(sub)
     benchmark_cmd.add_parser(sub)
     report_cmd.add_parser(sub)
     world_cmd.add_parser(sub)

@@ -1,13 +1,25 @@
-"""``ipp3d train``: train the dynamic-graph policy with PPO, resumably."""
+"""``ipp3d train``: train the dynamic-graph policy with PPO, resumably.
+
+``--resume`` continues the run folder with its own ``config.yaml``; ``--config`` and
+``--set`` may then only change the fields of
+:data:`~ipp3d.policy.ppo.RESUME_MUTABLE_FIELDS` (``--total-steps`` to extend a run,
+``--workers``, ...). Ctrl-C or SIGTERM finishes the current update, writes a checkpoint
+and exits with 130 or 143.
+"""
 
 from __future__ import annotations
 
 import argparse
 import collections
+import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ipp3d.cli.common import add_override_arg, positive_int, seed_int
 from ipp3d.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ipp3d.policy.ppo import TrainConfig
 
 RECENT_UPDATES = 10
 """Updates averaged for the progress bar's recent % discovered."""
@@ -16,31 +28,68 @@ RECENT_UPDATES = 10
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the command."""
     p = sub.add_parser("train", help="train the rl planner's policy with PPO")
-    p.add_argument("--config", type=Path, help="training config YAML (configs/dynamic-k20.yaml)")
+    p.add_argument(
+        "--config",
+        type=Path,
+        help="training config YAML (configs/dynamic-k20.yaml); --resume uses <out>/config.yaml",
+    )
     p.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/dynamic-k20")
     p.add_argument("--workers", type=seed_int, help="rollout workers (overrides the config)")
     p.add_argument("--ray-address", help="run rollouts as Ray actors on this cluster ('auto' ok)")
-    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoint")
+    p.add_argument(
+        "--resume", action="store_true", help="continue from <out>/checkpoint with its config"
+    )
     p.add_argument("--total-steps", type=positive_int, help="env interactions to train for")
     add_override_arg(p, example="ppo.lr=3e-4")
     p.set_defaults(run=run)
+
+
+def resolve_config(args: argparse.Namespace) -> TrainConfig:
+    """The config to train with: ``--config`` (or, on ``--resume``, the run's own
+    ``config.yaml``; otherwise the defaults) with ``--set`` and ``--total-steps`` applied,
+    checked against the run's config on resume."""
+    from ipp3d.policy.ppo import (
+        CONFIG_FILE,
+        RESUME_MUTABLE_FIELDS,
+        TrainConfig,
+        check_resume_config,
+        read_run_config,
+    )
+
+    saved = read_run_config(args.out) if args.resume else None
+    if args.config is not None:
+        config = TrainConfig.from_yaml(args.config)
+    elif saved is not None:
+        config = saved
+    elif args.resume:
+        raise ConfigError(
+            f"--resume: {args.out / CONFIG_FILE} is missing; pass --config with the run's "
+            f"training config (only {', '.join(RESUME_MUTABLE_FIELDS)} may differ)"
+        )
+    else:
+        config = TrainConfig()
+    config = config.with_overrides(args.overrides)
+    if args.total_steps is not None:
+        config = config.replace(total_steps=args.total_steps)
+    if saved is not None:
+        check_resume_config(saved, config, args.out / CONFIG_FILE)
+    return config
 
 
 def run(args: argparse.Namespace) -> int:
     """Load and check the config, then train with a progress bar."""
     from tqdm import tqdm
 
-    from ipp3d.policy.ppo import TrainConfig, Trainer, train
+    from ipp3d.policy.checkpoint import CHECKPOINT_FILES, POLICY_FILE, has_checkpoint
+    from ipp3d.policy.ppo import CHECKPOINT_DIR, Trainer, TrainingInterrupted, train
 
-    config = TrainConfig.from_yaml(args.config) if args.config else TrainConfig()
-    config = config.with_overrides(args.overrides)
-    if args.total_steps is not None:
-        config = config.replace(total_steps=args.total_steps)
-    ckpt = args.out / "checkpoint"
-    if args.resume and not ckpt.is_dir():
-        raise ConfigError(f"--resume: no checkpoint folder {ckpt}")
-    if not args.resume and (ckpt / "policy.safetensors").exists():
+    ckpt = args.out / CHECKPOINT_DIR
+    if args.resume and not has_checkpoint(ckpt):
+        needs = " and ".join(CHECKPOINT_FILES)
+        raise ConfigError(f"--resume: no checkpoint in {ckpt} (needs {needs})")
+    if not args.resume and (has_checkpoint(ckpt) or (ckpt / POLICY_FILE).exists()):
         raise ConfigError(f"{args.out} already holds a run; pass --resume or another --out")
+    config = resolve_config(args)
 
     if not args.resume and config.imitation.episodes > 0:
         print(
@@ -67,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
         )
         bar.refresh()
 
+    def warn(message: str) -> None:
+        tqdm.write(f"ipp3d train: warning: {message}", file=sys.stderr)
+
     try:
         trainer = train(
             config,
@@ -75,7 +127,16 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers,
             ray_address=args.ray_address,
             on_update=on_update,
+            warn=warn,
         )
+    except TrainingInterrupted as stop:
+        bar.close()
+        if stop.saved:
+            what = f"checkpoint of update {stop.update} in {ckpt}/; continue with --resume"
+        else:
+            what = f"stopped at once, the last checkpoint in {ckpt}/ stays"
+        sys.stderr.write(f"ipp3d train: interrupted ({stop}): {what}\n")
+        return stop.exit_code
     finally:
         bar.close()
     print(

@@ -1,7 +1,6 @@
 """Saving and loading policies and training state, atomically and with clear errors.
 
-A training checkpoint is a folder with two files, each written through a temporary file
-and a rename:
+A training checkpoint is a folder with two files:
 
 - ``policy.safetensors``: the network weights; its metadata carries the policy config,
   the format version and the step counters.
@@ -10,12 +9,26 @@ and a rename:
 
 Both carry the update counter, so a folder whose files come from different updates is
 reported instead of silently mixed. The weights file alone is a deployable policy.
+
+The pair is replaced as a whole (:func:`write_checkpoint`): both files are written into
+a new folder ``checkpoint.tmp-XXXX`` next to the target, the previous folder is renamed
+to ``checkpoint.old``, the new one to ``checkpoint``, and the old one is removed. A
+process killed at any moment leaves either a complete ``checkpoint`` or a complete
+``checkpoint.old``, which :func:`checkpoint_dir` falls back to.
+
+A policy file is checked before any network is built: the sizes in its metadata must be
+plausible (:data:`SIZE_LIMITS`) and must match the tensor shapes of the file's header,
+so a crafted or damaged file is a :class:`CheckpointError`, not a huge allocation.
 """
 
 from __future__ import annotations
 
 import io
 import json
+import os
+import re
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -32,51 +45,162 @@ FORMAT_VERSION = 1
 """Bumped when the checkpoint layout changes incompatibly."""
 POLICY_FILE = "policy.safetensors"
 TRAINER_FILE = "trainer.pt"
+CHECKPOINT_FILES = (TRAINER_FILE, POLICY_FILE)
+"""The files of a checkpoint folder, in the order they are written."""
+OLD_SUFFIX = ".old"
+"""Suffix of the previous checkpoint folder while a new one replaces it."""
+TMP_INFIX = ".tmp-"
+"""Infix of the folder a new checkpoint is written into before it is renamed."""
+SIZE_LIMITS = {"embed_dim": 8192, "ff_dim": 65536, "n_layers": 64, "n_heads": 512}
+"""Largest network sizes a checkpoint may declare (far above any trained policy)."""
+_HEADER_LEN_BYTES = 8
+"""A safetensors file starts with the little-endian length of its JSON header."""
+_NEW_DIR_MODE = 0o777
+"""Mode requested for a new folder before the umask is applied (as ``mkdir`` does)."""
+_LAYER_KEY = re.compile(r"^encoder\.layers\.(\d+)\.")
+_SIZE_PROBES = {"embed_dim": ("embed.weight", 0), "ff_dim": ("encoder.layers.0.linear1.weight", 0)}
+"""Config field -> (tensor, axis) whose length the field sets."""
 
 
-def save_policy(
-    path: Path, policy: AttentionPolicy, counters: dict[str, int] | None = None
-) -> None:
-    """Write the weights and their context (config, version, counters) to ``path``."""
+# -- policy files ------------------------------------------------------------------------
+def policy_bytes(policy: AttentionPolicy, counters: dict[str, int] | None = None) -> bytes:
+    """The safetensors file of the weights and their context (config, version, counters)."""
     meta = {
         "format_version": str(FORMAT_VERSION),
         "policy_config": json.dumps(policy.config.to_dict()),
         "counters": json.dumps(counters or {}),
     }
     tensors = {k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}
-    atomic_write_bytes(path, st_save(tensors, metadata=meta))
+    return st_save(tensors, metadata=meta)
 
 
-def _read_safetensors(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
-    path = Path(path)
+def save_policy(
+    path: Path, policy: AttentionPolicy, counters: dict[str, int] | None = None
+) -> None:
+    """Write the weights and their context (config, version, counters) to ``path``."""
+    atomic_write_bytes(path, policy_bytes(policy, counters))
+
+
+def _read_bytes(path: Path) -> bytes:
     try:
-        data = path.read_bytes()
+        return Path(path).read_bytes()
     except OSError as exc:
         raise CheckpointError(f"{path}: cannot read checkpoint ({exc.strerror})") from None
+
+
+def _parse_header(data: bytes, path: Path) -> tuple[dict[str, list[int]], dict[str, str]]:
+    """Tensor shapes and metadata from a safetensors header, without loading tensors."""
+    bad = f"{path}: not a valid safetensors checkpoint (corrupted?)"
+    if len(data) < _HEADER_LEN_BYTES:
+        raise CheckpointError(f"{bad}: file too short")
+    header_len = int.from_bytes(data[:_HEADER_LEN_BYTES], "little")
+    if header_len > len(data) - _HEADER_LEN_BYTES:
+        raise CheckpointError(f"{bad}: header length {header_len} exceeds the file")
     try:
-        tensors = st_load(data)
-        header_len = int.from_bytes(data[:8], "little")
-        header = json.loads(data[8 : 8 + header_len])
-    except (SafetensorError, ValueError, UnicodeDecodeError) as exc:
-        raise CheckpointError(
-            f"{path}: not a valid safetensors checkpoint (corrupted?): {exc}"
-        ) from None
-    return tensors, dict(header.get("__metadata__") or {})
+        header = json.loads(data[_HEADER_LEN_BYTES : _HEADER_LEN_BYTES + header_len])
+        meta = dict(header.pop("__metadata__", None) or {})
+        shapes = {str(k): [int(n) for n in v["shape"]] for k, v in header.items()}
+    except (ValueError, UnicodeDecodeError, TypeError, KeyError, AttributeError) as exc:
+        raise CheckpointError(f"{bad}: unreadable header ({exc})") from None
+    return shapes, meta
 
 
-def read_policy_file(path: Path) -> tuple[dict[str, torch.Tensor], PolicyConfig, dict[str, int]]:
-    """Weights, the policy config they were trained with, and the step counters."""
-    tensors, meta = _read_safetensors(path)
+def _parse_metadata(meta: dict[str, str], path: Path) -> tuple[PolicyConfig, dict[str, int]]:
     try:
         version = int(meta["format_version"])
-        config = PolicyConfig.from_dict(json.loads(meta["policy_config"]))
+        config_dict = json.loads(meta["policy_config"])
         counters = json.loads(meta.get("counters", "{}"))
-    except (KeyError, ValueError, ConfigError) as exc:
+    except (KeyError, ValueError, TypeError) as exc:
         raise CheckpointError(f"{path}: checkpoint metadata missing or invalid ({exc})") from None
     if version != FORMAT_VERSION:
         raise CheckpointError(
             f"{path}: checkpoint format version {version}, this ipp3d reads {FORMAT_VERSION}"
         )
+    if not isinstance(config_dict, dict) or not isinstance(counters, dict):
+        raise CheckpointError(f"{path}: checkpoint metadata missing or invalid (not a mapping)")
+    try:
+        config = PolicyConfig.from_dict(config_dict)
+    except ConfigError as exc:
+        raise CheckpointError(f"{path}: checkpoint metadata missing or invalid ({exc})") from None
+    for name, limit in SIZE_LIMITS.items():
+        value = getattr(config, name)
+        if value > limit:
+            raise CheckpointError(
+                f"{path}: checkpoint metadata policy {name}={value} is implausible (limit {limit})"
+            )
+    return config, counters
+
+
+def expected_shapes(config: PolicyConfig) -> dict[str, list[int]]:
+    """Tensor shapes of the network ``config`` builds (on the meta device: no memory)."""
+    with torch.random.fork_rng(devices=[]), torch.device("meta"):
+        net = AttentionPolicy(config)
+    return {k: list(v.shape) for k, v in net.state_dict().items()}
+
+
+def check_shapes(config: PolicyConfig, shapes: dict[str, list[int]], path: Path) -> None:
+    """CheckpointError unless the stored tensor ``shapes`` are those ``config`` builds.
+
+    The sizes visible in the shapes (``embed_dim``, ``ff_dim``, ``n_layers``) are
+    compared first, so a crafted size is reported by name before anything is allocated.
+    """
+    where = f"{path}: checkpoint metadata does not match its tensors"
+    for field, (key, axis) in _SIZE_PROBES.items():
+        declared = getattr(config, field)
+        shape = shapes.get(key)
+        if shape is None or len(shape) <= axis:
+            raise CheckpointError(f"{where}: tensor {key} is missing")
+        if shape[axis] != declared:
+            want = list(shape)
+            want[axis] = declared
+            raise CheckpointError(
+                f"{where}: {field}={declared} in the metadata, but {key} has shape "
+                f"{shape} in the file ({want} for {field}={declared})"
+            )
+    layers = {int(m.group(1)) for k in shapes if (m := _LAYER_KEY.match(k))}
+    if len(layers) != config.n_layers:
+        raise CheckpointError(
+            f"{where}: n_layers={config.n_layers} in the metadata, but the file stores "
+            f"{len(layers)} encoder layers"
+        )
+    want = expected_shapes(config)
+    missing = sorted(set(want) - set(shapes))
+    extra = sorted(set(shapes) - set(want))
+    if missing or extra:
+        parts = [f"missing {', '.join(missing[:3])}"] if missing else []
+        parts += [f"unexpected {', '.join(extra[:3])}"] if extra else []
+        raise CheckpointError(f"{where} ({'; '.join(parts)})")
+    for key, shape in want.items():
+        if shapes[key] != shape:
+            raise CheckpointError(
+                f"{where}: {key} has shape {shapes[key]} in the file, {shape} for the "
+                "metadata's network"
+            )
+
+
+def read_policy_metadata(path: Path) -> tuple[PolicyConfig, dict[str, int]]:
+    """The policy config and step counters of a policy file, checked against its tensor
+    shapes, without loading the tensors."""
+    data = _read_bytes(path)
+    shapes, meta = _parse_header(data, path)
+    config, counters = _parse_metadata(meta, path)
+    check_shapes(config, shapes, path)
+    return config, counters
+
+
+def read_policy_file(path: Path) -> tuple[dict[str, torch.Tensor], PolicyConfig, dict[str, int]]:
+    """Weights, the policy config they were trained with, and the step counters."""
+    path = Path(path)
+    data = _read_bytes(path)
+    shapes, meta = _parse_header(data, path)
+    config, counters = _parse_metadata(meta, path)
+    check_shapes(config, shapes, path)
+    try:
+        tensors = st_load(data)
+    except (SafetensorError, ValueError) as exc:
+        raise CheckpointError(
+            f"{path}: not a valid safetensors checkpoint (corrupted?): {exc}"
+        ) from None
     return tensors, config, counters
 
 
@@ -124,11 +248,17 @@ def load_policy(path: Path, config: PolicyConfig | None = None) -> AttentionPoli
     return policy
 
 
-def save_trainer_state(path: Path, state: dict[str, Any]) -> None:
-    """Write the trainer state (tensors and plain Python values only) atomically."""
+# -- trainer state -----------------------------------------------------------------------
+def trainer_state_bytes(state: dict[str, Any]) -> bytes:
+    """The ``trainer.pt`` file of a trainer state (tensors and plain Python values only)."""
     buf = io.BytesIO()
     torch.save({"format_version": FORMAT_VERSION, **state}, buf)
-    atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def save_trainer_state(path: Path, state: dict[str, Any]) -> None:
+    """Write the trainer state (tensors and plain Python values only) atomically."""
+    atomic_write_bytes(path, trainer_state_bytes(state))
 
 
 def load_trainer_state(path: Path) -> dict[str, Any]:
@@ -143,3 +273,88 @@ def load_trainer_state(path: Path) -> dict[str, Any]:
     if not isinstance(state, dict) or state.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: not a trainer state of format {FORMAT_VERSION}")
     return state
+
+
+# -- checkpoint folders ------------------------------------------------------------------
+def old_dir(folder: Path) -> Path:
+    """Where the previous checkpoint of ``folder`` lives while a new one replaces it."""
+    folder = Path(folder)
+    return folder.with_name(folder.name + OLD_SUFFIX)
+
+
+def is_complete(folder: Path) -> bool:
+    """``folder`` holds both checkpoint files."""
+    return all((Path(folder) / name).is_file() for name in CHECKPOINT_FILES)
+
+
+def checkpoint_dir(folder: Path) -> Path:
+    """The folder to resume from: ``folder``, or its ``.old`` copy when a replacement was
+    cut short (``folder`` missing or incomplete)."""
+    folder = Path(folder)
+    if not is_complete(folder) and is_complete(old_dir(folder)):
+        return old_dir(folder)
+    return folder
+
+
+def has_checkpoint(folder: Path) -> bool:
+    """A checkpoint can be resumed from ``folder`` (or its ``.old`` copy)."""
+    return is_complete(checkpoint_dir(folder))
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def write_checkpoint(folder: Path, files: dict[str, bytes]) -> None:
+    """Replace checkpoint ``folder`` by ``files`` (name -> content) as one unit.
+
+    The files are written and synced into ``folder.tmp-XXXX``; then ``folder`` becomes
+    ``folder.old``, the new folder becomes ``folder`` and the old one is removed. A folder
+    holding anything but checkpoint files is never replaced.
+    """
+    folder = Path(folder)
+    parent = folder.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    if folder.is_dir():
+        foreign = sorted(
+            p.name
+            for p in folder.iterdir()
+            if p.name not in CHECKPOINT_FILES and not p.name.endswith(".tmp")
+        )
+        if foreign:
+            raise CheckpointError(
+                f"{folder}: holds other files ({', '.join(foreign[:3])}); "
+                "not replacing it with a checkpoint"
+            )
+    for stale in parent.glob(f"{folder.name}{TMP_INFIX}*"):  # left by a killed writer
+        shutil.rmtree(stale, ignore_errors=True)
+    old = old_dir(folder)
+    tmp = Path(tempfile.mkdtemp(prefix=f"{folder.name}{TMP_INFIX}", dir=parent))
+    try:
+        tmp.chmod(_NEW_DIR_MODE & ~_umask())
+        for name, data in files.items():
+            atomic_write_bytes(tmp / name, data)
+            _fsync(tmp / name)
+        _fsync(tmp)
+        if is_complete(folder):
+            if old.exists():
+                shutil.rmtree(old)
+            folder.rename(old)
+        elif folder.exists():  # an incomplete leftover; a complete .old copy stays
+            shutil.rmtree(folder)
+        tmp.rename(folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+    _fsync(parent)

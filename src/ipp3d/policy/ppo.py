@@ -9,15 +9,26 @@ decays by ``lr_decay`` every ``lr_decay_every`` updates.
 :class:`Trainer` owns the network, optimizer, schedule, minibatch generator and step
 counters; :meth:`Trainer.save` / :meth:`Trainer.resume` round-trip all of them so that a
 resumed run produces exactly the updates the uninterrupted one would have.
+
+:func:`train` runs a whole run folder. Resuming checks the requested config against the
+run's own ``config.yaml``: only the fields of :data:`RESUME_MUTABLE_FIELDS` may change.
+A first SIGINT or SIGTERM lets the current update finish, writes a checkpoint and raises
+:class:`TrainingInterrupted`; a second one stops at once (the last checkpoint stays).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import os
+import signal
+import threading
 import time
+import warnings
 from collections.abc import Callable
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
+from types import FrameType, TracebackType
 from typing import Any
 
 import numpy as np
@@ -25,18 +36,21 @@ import torch
 import yaml
 
 from ipp3d.config import Config, require
-from ipp3d.errors import CheckpointError
+from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.io import atomic_write_text, write_csv
 from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import (
     POLICY_FILE,
     TRAINER_FILE,
     check_weights,
+    checkpoint_dir,
     config_mismatch,
     load_trainer_state,
+    policy_bytes,
     read_policy_file,
     save_policy,
-    save_trainer_state,
+    trainer_state_bytes,
+    write_checkpoint,
 )
 from ipp3d.policy.imitation import ImitationConfig, warm_start
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
@@ -352,23 +366,27 @@ class Trainer:
         }
 
     def save(self, folder: Path) -> None:
-        """Write ``trainer.pt`` then ``policy.safetensors`` (each atomically)."""
-        folder = Path(folder)
-        save_trainer_state(
-            folder / TRAINER_FILE,
+        """Replace checkpoint ``folder`` by ``trainer.pt`` and ``policy.safetensors`` as
+        one unit (see :func:`~ipp3d.policy.checkpoint.write_checkpoint`)."""
+        state = {
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "generator": self.generator.get_state(),
+            "counters": self.counters(),
+            "wall_s": self.wall_s,
+        }
+        write_checkpoint(
+            Path(folder),
             {
-                "optimizer": self.optimizer.state_dict(),
-                "scheduler": self.scheduler.state_dict(),
-                "generator": self.generator.get_state(),
-                "counters": self.counters(),
-                "wall_s": self.wall_s,
+                TRAINER_FILE: trainer_state_bytes(state),
+                POLICY_FILE: policy_bytes(self.policy, self.counters()),
             },
         )
-        save_policy(folder / POLICY_FILE, self.policy, self.counters())
 
     def resume(self, folder: Path) -> None:
-        """Restore everything :meth:`save` wrote; CheckpointError on any mismatch."""
-        folder = Path(folder)
+        """Restore everything :meth:`save` wrote (from ``folder``, or its ``.old`` copy if
+        a save was cut short); CheckpointError on any mismatch."""
+        folder = checkpoint_dir(Path(folder))
         tensors, saved_cfg, counters = read_policy_file(folder / POLICY_FILE)
         where = str(folder / POLICY_FILE)
         if saved_cfg != self.config.policy:
@@ -399,15 +417,62 @@ class Trainer:
         self.backend.close()
 
 
+Warn = Callable[[str], None]
+"""Receives a one-line warning message."""
+
+
+def _warn(message: str) -> None:
+    warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
+def _metric_problem(fields: dict[str | None, Any]) -> str | None:
+    """Why ``fields`` is not a complete metrics row (None if it is one)."""
+    if None in fields:
+        return "more fields than columns"
+    for key in METRIC_COLUMNS:
+        value = fields.get(key)
+        if not isinstance(value, str):
+            return f"no {key} field"
+        try:
+            float(value)
+        except ValueError:
+            return f"{key}={value!r} is not a number"
+    if not fields["update"].isdigit():
+        return f"update={fields['update']!r} is not an update number"
+    return None
+
+
+def read_metric_rows(path: Path, last_update: int, warn: Warn = _warn) -> list[dict[str, str]]:
+    """The rows of ``metrics.csv`` up to ``last_update``; a row cut short or holding a
+    field that is not a number is dropped with a warning, like a partial last line."""
+    kept: list[dict[str, str]] = []
+    with Path(path).open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        header = reader.fieldnames or []
+        if header and not set(METRIC_COLUMNS) <= set(header):
+            raise ConfigError(
+                f"{path}: header lacks {', '.join(c for c in METRIC_COLUMNS if c not in header)}"
+                "; not a metrics log of this trainer (move it away to start a new one)"
+            )
+        for fields in reader:
+            problem = _metric_problem(fields)
+            if problem is not None:
+                warn(f"{path} line {reader.line_num}: dropped an unreadable row ({problem})")
+            elif int(fields["update"]) <= last_update:
+                kept.append({k: fields[k] for k in METRIC_COLUMNS})
+    return kept
+
+
 class RunLogger:
     """``metrics.csv`` (kept in step with the checkpoint on resume) and TensorBoard."""
 
-    def __init__(self, out: Path, tensorboard: bool, resume_update: int = 0) -> None:
+    def __init__(
+        self, out: Path, tensorboard: bool, resume_update: int = 0, warn: Warn = _warn
+    ) -> None:
         self.path = Path(out) / "metrics.csv"
         rows: list[dict[str, str]] = []
         if resume_update and self.path.is_file():
-            with self.path.open(newline="") as fh:
-                rows = [r for r in csv.DictReader(fh) if int(r["update"]) <= resume_update]
+            rows = read_metric_rows(self.path, resume_update, warn)
         write_csv(self.path, METRIC_COLUMNS, rows)  # a resumed run drops later rows
         self.writer: Any = None
         if tensorboard:
@@ -436,8 +501,27 @@ class RunLogger:
 
 SNAPSHOT_DIR = "snapshots"
 """Run sub-folder of the per-checkpoint policy snapshots."""
+CHECKPOINT_DIR = "checkpoint"
+"""Run sub-folder of the last checkpoint (``--resume`` continues from it)."""
+CONFIG_FILE = "config.yaml"
+"""The run's resolved training config."""
 CURVE_FILE = "training-curve.png"
 """Training-curve figure of a run, redrawn at every checkpoint."""
+RESUME_MUTABLE_FIELDS = (
+    "total_steps",
+    "workers",
+    "torch_threads",
+    "checkpoint_every_s",
+    "tensorboard",
+    "keep_snapshots",
+)
+"""Config fields a resumed run may change: the step target (to extend a run), how the
+work is spread (rollout workers, torch threads of the update; results stay identical
+except for float rounding across thread counts) and what is logged when. Every other
+field shapes the updates and must equal the run's ``config.yaml``."""
+_INTERRUPT_EXIT_BASE = 128
+"""Exit status of a process stopped by signal N is 128 + N (130 SIGINT, 143 SIGTERM)."""
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def snapshot_path(out: Path, update: int) -> Path:
@@ -445,9 +529,110 @@ def snapshot_path(out: Path, update: int) -> Path:
     return Path(out) / SNAPSHOT_DIR / f"update-{update:05d}.safetensors"
 
 
+def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def config_differences(a: TrainConfig, b: TrainConfig) -> list[str]:
+    """Dotted names of the fields whose resolved values differ between two configs."""
+    fa, fb = _flatten(a.to_dict()), _flatten(b.to_dict())
+    return [k for k in fa if fa[k] != fb.get(k)]
+
+
+def read_run_config(out: Path) -> TrainConfig | None:
+    """The resolved config a run folder was trained with (None if it has none)."""
+    path = Path(out) / CONFIG_FILE
+    return TrainConfig.from_yaml(path) if path.is_file() else None
+
+
+def check_resume_config(saved: TrainConfig, requested: TrainConfig, where: Path) -> None:
+    """ConfigError unless ``requested`` differs from the run's ``saved`` config in
+    :data:`RESUME_MUTABLE_FIELDS` only; names the first fields that differ."""
+    fixed = [k for k in config_differences(saved, requested) if k not in RESUME_MUTABLE_FIELDS]
+    if not fixed:
+        return
+    have, want = _flatten(saved.to_dict()), _flatten(requested.to_dict())
+    shown = "; ".join(f"{k}={have[k]!r} in the run, {want[k]!r} requested" for k in fixed[:3])
+    more = f" and {len(fixed) - 3} more" if len(fixed) > 3 else ""
+    raise ConfigError(
+        f"--resume: the config differs from {where} ({shown}{more}); a resumed run may "
+        f"change only {', '.join(RESUME_MUTABLE_FIELDS)}"
+    )
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Training stopped by a signal; ``saved`` tells whether a checkpoint of ``update``
+    was written on the way out."""
+
+    def __init__(self, signum: int, update: int, saved: bool) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+        self.update = update
+        self.saved = saved
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's status for death by this signal (130 SIGINT, 143 SIGTERM)."""
+        return _INTERRUPT_EXIT_BASE + self.signum
+
+
+class _StopOnSignal:
+    """While active (main thread only), the first SIGINT/SIGTERM only records a stop
+    request; a second one raises :class:`TrainingInterrupted` at once."""
+
+    def __init__(self, trainer: Trainer) -> None:
+        self.trainer = trainer
+        self.signum: int | None = None
+        self._seen_by_workers = False
+        self._previous: dict[int, Any] = {}
+
+    def workers_interrupted(self) -> None:
+        """The rollout processes raised KeyboardInterrupt: the terminal's Ctrl-C, whose
+        handler in this process may not have run yet."""
+        if self.signum is None:
+            self.signum = signal.SIGINT
+            self._seen_by_workers = True
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self._seen_by_workers and signum == signal.SIGINT:
+            self._seen_by_workers = False  # the same Ctrl-C, arriving here late
+            return
+        if self.signum is not None:
+            raise TrainingInterrupted(signum, self.trainer.update_count, saved=False)
+        self.signum = signum
+        name = signal.Signals(signum).name
+        # os.write: a buffered stderr may be in use by the interrupted code
+        os.write(
+            2,
+            f"\n{name}: stopping after the current update with a checkpoint "
+            f"(send it again to stop at once)\n".encode(),
+        )
+
+    def __enter__(self) -> _StopOnSignal:
+        if threading.current_thread() is threading.main_thread():
+            for sig in _STOP_SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
 def _checkpoint(trainer: Trainer, out: Path) -> None:
     """Checkpoint, snapshot and training curve of ``trainer`` into run folder ``out``."""
-    trainer.save(out / "checkpoint")
+    trainer.save(out / CHECKPOINT_DIR)
     if trainer.config.keep_snapshots:
         save_policy(snapshot_path(out, trainer.update_count), trainer.policy, trainer.counters())
     if (out / "metrics.csv").exists() and trainer.update_count > 0:
@@ -465,34 +650,71 @@ def train(
     on_update: Callable[[Trainer, dict[str, float]], None] | None = None,
     factory: EnvFactory | None = None,
     use_ray: bool = False,
+    warn: Warn = _warn,
 ) -> Trainer:
-    """Train until ``config.total_steps``, checkpointing under ``out/checkpoint``."""
+    """Train until ``config.total_steps``, checkpointing under ``out/checkpoint``.
+
+    Resuming requires ``config`` to match the run's ``config.yaml`` outside
+    :data:`RESUME_MUTABLE_FIELDS` (ConfigError otherwise). A SIGINT or SIGTERM ends the
+    run after the current update with a checkpoint and raises :class:`TrainingInterrupted`.
+    """
     out = Path(out)
-    ckpt = out / "checkpoint"
+    ckpt = out / CHECKPOINT_DIR
+    if resume and (saved := read_run_config(out)) is not None:
+        check_resume_config(saved, config, out / CONFIG_FILE)
     out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(config, factory, workers=workers, ray_address=ray_address, use_ray=use_ray)
     try:
-        if resume:
-            trainer.resume(ckpt)
-        elif config.imitation.episodes > 0:
-            history = trainer.warm_start()
-            write_csv(out / "imitation.csv", list(history[0]), history)
-            _checkpoint(trainer, out)
-        atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
-        logger = RunLogger(out, config.tensorboard, trainer.update_count)
-        try:
-            last_save = time.monotonic()
-            while trainer.env_steps < config.total_steps:
-                row = trainer.update()
-                logger.log(row)
-                if on_update is not None:
-                    on_update(trainer, row)
-                if time.monotonic() - last_save >= config.checkpoint_every_s:
-                    _checkpoint(trainer, out)
-                    last_save = time.monotonic()
-            _checkpoint(trainer, out)
-        finally:
-            logger.close()
+        with _StopOnSignal(trainer) as stop:
+            _run(trainer, out, ckpt, resume, on_update, warn, stop)
     finally:
         trainer.close()
     return trainer
+
+
+def _run(
+    trainer: Trainer,
+    out: Path,
+    ckpt: Path,
+    resume: bool,
+    on_update: Callable[[Trainer, dict[str, float]], None] | None,
+    warn: Warn,
+    stop: _StopOnSignal,
+) -> None:
+    """The body of :func:`train` (signals already routed to ``stop``)."""
+    config = trainer.config
+    if resume:
+        trainer.resume(ckpt)
+    elif config.imitation.episodes > 0:
+        history = trainer.warm_start()
+        write_csv(out / "imitation.csv", list(history[0]), history)
+        _checkpoint(trainer, out)
+    atomic_write_text(out / CONFIG_FILE, yaml.safe_dump(config.to_dict(), sort_keys=False))
+    logger = RunLogger(out, config.tensorboard, trainer.update_count, warn)
+    try:
+        last_save = time.monotonic()
+        while trainer.env_steps < config.total_steps and stop.signum is None:
+            try:
+                row = trainer.update()
+            except TrainingInterrupted:
+                raise
+            except (KeyboardInterrupt, BrokenProcessPool) as exc:
+                # Ctrl-C in a terminal also reaches the rollout processes, which ends the
+                # collection of this update; the trainer still holds the last completed one
+                # (this process only records signals, so nothing else raises here).
+                if isinstance(exc, KeyboardInterrupt):
+                    stop.workers_interrupted()
+                if stop.signum is None:
+                    raise
+                break
+            logger.log(row)
+            if on_update is not None:
+                on_update(trainer, row)
+            if time.monotonic() - last_save >= config.checkpoint_every_s:
+                _checkpoint(trainer, out)
+                last_save = time.monotonic()
+        _checkpoint(trainer, out)
+    finally:
+        logger.close()
+    if stop.signum is not None:
+        raise TrainingInterrupted(stop.signum, trainer.update_count, saved=True)

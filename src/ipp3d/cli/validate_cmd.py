@@ -1,0 +1,110 @@
+"""``ipp3d validate``: score a training run's snapshots on validation worlds and select one.
+
+The protocol and the selection rule are those of :mod:`ipp3d.evaluation.validate`; the
+defaults reproduce the shipped policy's validation record (worlds 2000–2009 for every
+snapshot, the best five and the last also on 2010–2029, the best mean over 2000–2029).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from ipp3d.cli.common import (
+    add_config_args,
+    load_mission_config,
+    positive_float,
+    positive_int,
+    seed_int,
+)
+from ipp3d.evaluation.validate import (
+    CONFIRM_WORLDS,
+    SUMMARY_FILE,
+    TABLE_FILE,
+    TOP_CANDIDATES,
+    VALIDATION_BUDGET,
+    VALIDATION_SEED0,
+    VALIDATION_WORLDS,
+)
+
+EXIT_FAILED_MISSIONS = 1
+"""Exit status when some missions failed (their scores are missing; rerun to retry)."""
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the command."""
+    p = sub.add_parser(
+        "validate", help="score a training run's snapshots on validation worlds, select one"
+    )
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="training run folder")
+    p.add_argument(
+        "--worlds",
+        type=positive_int,
+        default=VALIDATION_WORLDS,
+        help=f"worlds of set A, scored on every snapshot (default {VALIDATION_WORLDS})",
+    )
+    p.add_argument(
+        "--confirm-worlds",
+        type=seed_int,
+        default=CONFIRM_WORLDS,
+        help=f"worlds of set B, right after A, for the candidates (default {CONFIRM_WORLDS})",
+    )
+    p.add_argument(
+        "--top",
+        type=positive_int,
+        default=TOP_CANDIDATES,
+        help=f"best snapshots on A also scored on B, with the last (default {TOP_CANDIDATES})",
+    )
+    p.add_argument(
+        "--seed0",
+        type=seed_int,
+        default=VALIDATION_SEED0,
+        help=f"first validation world (default {VALIDATION_SEED0}; 2000–2029 or >= 1000000)",
+    )
+    p.add_argument("--trials", type=positive_int, default=1, help="trials per world")
+    p.add_argument("--budget", type=positive_float, default=VALIDATION_BUDGET)
+    p.add_argument(
+        "--workers", type=positive_int, default=os.cpu_count() or 1, help="local processes"
+    )
+    p.add_argument(
+        "--select-to",
+        type=Path,
+        metavar="DIR",
+        help="copy the selected snapshot to DIR/policy.safetensors",
+    )
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    add_config_args(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Score (or resume scoring), write the summary, print the selection."""
+    from ipp3d.evaluation.validate import ValidationProtocol, copy_selected, validate_run
+
+    protocol = ValidationProtocol(
+        worlds=args.worlds,
+        confirm_worlds=args.confirm_worlds,
+        top=args.top,
+        seed0=args.seed0,
+        trials=args.trials,
+        budget=args.budget,
+        config=load_mission_config(args),
+    )
+    result = validate_run(
+        args.run_dir, protocol, workers=args.workers, progress=not args.no_progress
+    )
+    print((args.run_dir / TABLE_FILE).read_text(), end="")
+    print(f"results in {args.run_dir}/ ({SUMMARY_FILE}, {TABLE_FILE}, validation/)")
+    sel = result.selected
+    print(f"selected: {sel.snapshot.path} (update {sel.snapshot.update})")
+    if result.failures:
+        sys.stderr.write(
+            f"ipp3d validate: {len(result.failures)} missions failed, first: "
+            f"{result.failures[0]}; rerun to retry them\n"
+        )
+        return EXIT_FAILED_MISSIONS
+    if args.select_to is not None:
+        print(f"copied to {copy_selected(result, args.select_to)}")
+    return 0

@@ -1,0 +1,534 @@
+"""Model selection: score every policy snapshot of a training run on validation worlds.
+
+The protocol (defaults, as recorded for the shipped policy): the ``rl`` planner with each
+snapshot's weights flies random-layout worlds at budget 10, one trial per world, mission
+seed ``(world_seed, trial)`` exactly as ``ipp3d benchmark`` does.
+
+1. Every snapshot (``RUN_DIR/snapshots/update-NNNNN.safetensors`` and the last checkpoint)
+   is scored on set A, worlds ``seed0 .. seed0 + worlds - 1`` (2000–2009).
+2. The ``top`` best on A and the last snapshot are also scored on set B, the next
+   ``confirm_worlds`` worlds (2010–2029).
+3. Of those, the snapshot with the best mean over A and B (2000–2029) is selected
+   (ties: the earlier update).
+
+Validation worlds never overlap the test worlds 1000–1024: the seeds must lie in the
+reserved block 2000–2029 or at 1,000,000 and above (:func:`check_seeds`).
+
+Each scored mission is appended to ``RUN_DIR/validation/missions.csv`` as one line,
+flushed and synced, keyed by the snapshot's content hash, world and trial; a rerun skips
+what is there (a partial or unreadable line is dropped and rescored), so an interrupted
+validation resumes and a grown run only scores its new snapshots. The summary
+``RUN_DIR/validation.csv`` (one row per snapshot, the columns of the shipped model's
+record) and ``RUN_DIR/validation.md`` are rewritten atomically at the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from ipp3d._parent_watch import exit_with_parent
+from ipp3d.errors import ConfigError
+from ipp3d.evaluation.benchmark import DEFAULT_SEED0, MissionSpec, run_spec
+from ipp3d.io import atomic_write_bytes, atomic_write_text, write_csv
+from ipp3d.mission.config import MissionConfig
+
+VALIDATION_SEED0 = 2000
+"""First validation world (set A starts here)."""
+VALIDATION_WORLDS = 10
+"""Worlds of set A, scored on every snapshot."""
+CONFIRM_WORLDS = 20
+"""Worlds of set B (right after set A), scored on the candidates only."""
+TOP_CANDIDATES = 5
+"""Best snapshots on set A that are also scored on set B (with the last one)."""
+VALIDATION_BUDGET = 10.0
+"""Mission budget of the validation protocol (the test protocol's)."""
+RESERVED_SEEDS = range(2000, 2030)
+"""The block of world seeds reserved for model selection."""
+HIGH_SEED0 = 1_000_000
+"""Seeds from here on are free for model selection too."""
+TEST_WORLDS = 25
+"""Test worlds of the benchmark protocol, from :data:`DEFAULT_SEED0` (never validated on)."""
+SCENARIO = "random"
+"""Validation worlds use the random layout of the test worlds (training uses the grid)."""
+LOG_DIR = "validation"
+"""Run sub-folder of the per-mission log and its protocol."""
+MISSIONS_FILE = "missions.csv"
+PROTOCOL_FILE = "protocol.json"
+SUMMARY_FILE = "validation.csv"
+TABLE_FILE = "validation.md"
+SNAPSHOT_PATTERN = re.compile(r"^update-(\d+)\.safetensors$")
+LOG_COLUMNS = (
+    "digest",
+    "snapshot",
+    "update",
+    "env_steps",
+    "world_seed",
+    "trial",
+    "discovered_pct",
+    "targets_found",
+    "targets_total",
+    "steps",
+    "collisions",
+)
+_NUMERIC_COLUMNS = LOG_COLUMNS[2:]
+_HEADER_LEN_BYTES = 8
+"""A safetensors file starts with the little-endian length of its JSON header."""
+_DIGEST_CHARS = 16
+"""Hex characters of the SHA-256 that identify a snapshot's content."""
+SUMMARY_DIGITS = 3
+"""Decimals of the means in ``validation.csv``."""
+_IN_FLIGHT_PER_WORKER = 2
+"""Missions queued per pool worker."""
+
+Key = tuple[str, int, int]
+"""(snapshot digest, world seed, trial) of one scored mission."""
+
+
+def check_seeds(first: int, count: int) -> None:
+    """ConfigError unless worlds ``first .. first + count - 1`` are validation worlds."""
+    last = first + count - 1
+    if first >= HIGH_SEED0 or (first in RESERVED_SEEDS and last in RESERVED_SEEDS):
+        return
+    test = f"{DEFAULT_SEED0}–{DEFAULT_SEED0 + TEST_WORLDS - 1}"
+    raise ConfigError(
+        f"validation worlds {first}–{last}: model selection uses worlds "
+        f"{RESERVED_SEEDS.start}–{RESERVED_SEEDS.stop - 1} or seeds >= {HIGH_SEED0}, never "
+        f"the test worlds {test} (check --seed0, --worlds, --confirm-worlds)"
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class ValidationProtocol:
+    """Which worlds, trials and budget score the snapshots, and how many go to set B."""
+
+    worlds: int = VALIDATION_WORLDS
+    confirm_worlds: int = CONFIRM_WORLDS
+    top: int = TOP_CANDIDATES
+    seed0: int = VALIDATION_SEED0
+    trials: int = 1
+    budget: float = VALIDATION_BUDGET
+    config: MissionConfig = dataclasses.field(default_factory=MissionConfig)
+
+    def __post_init__(self) -> None:
+        if self.worlds < 1 or self.trials < 1 or self.top < 1:
+            raise ConfigError("--worlds, --trials and --top must be >= 1")
+        if self.confirm_worlds < 0:
+            raise ConfigError("--confirm-worlds must be >= 0")
+        if not (math.isfinite(self.budget) and self.budget > 0):
+            raise ConfigError(f"--budget must be a finite number > 0, got {self.budget}")
+        check_seeds(self.seed0, self.worlds + self.confirm_worlds)
+
+    @property
+    def set_a(self) -> range:
+        """World seeds scored on every snapshot."""
+        return range(self.seed0, self.seed0 + self.worlds)
+
+    @property
+    def set_b(self) -> range:
+        """World seeds scored on the candidates."""
+        return range(self.set_a.stop, self.set_a.stop + self.confirm_worlds)
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What scores in a log depend on besides snapshot, world and trial."""
+        return {
+            "scenario": SCENARIO,
+            "budget": self.budget,
+            "config": self.config.replace(budget=self.budget).to_dict(),
+        }
+
+    def column(self, worlds: range, name: str) -> str:
+        """Summary column of a world set, e.g. ``val_a_2000_2009``."""
+        return f"val_{name}_{worlds.start}_{worlds.stop - 1}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Snapshot:
+    """One policy file of a run."""
+
+    path: Path
+    label: str
+    """Path relative to the run folder."""
+    update: int
+    env_steps: int
+    digest: str
+    """Leading hex digits of the file's SHA-256."""
+
+
+def content_digest(path: Path) -> str:
+    """Identity of a policy file's content: the SHA-256 of its header with sorted keys
+    (the metadata order of a safetensors file varies between writes) and its tensor data."""
+    data = Path(path).read_bytes()
+    header_len = int.from_bytes(data[:_HEADER_LEN_BYTES], "little")
+    header = json.loads(data[_HEADER_LEN_BYTES : _HEADER_LEN_BYTES + header_len])
+    digest = hashlib.sha256(json.dumps(header, sort_keys=True).encode())
+    digest.update(data[_HEADER_LEN_BYTES + header_len :])
+    return digest.hexdigest()[:_DIGEST_CHARS]
+
+
+def find_snapshots(run_dir: Path) -> list[Snapshot]:
+    """Every snapshot of ``run_dir`` and its last checkpoint (once if they are the same
+    file), sorted by update; each is checked as a policy file first."""
+    from ipp3d.policy.checkpoint import POLICY_FILE, checkpoint_dir, read_policy_metadata
+    from ipp3d.policy.ppo import CHECKPOINT_DIR, SNAPSHOT_DIR
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(f"{run_dir}: no such run folder")
+    snap_dir = run_dir / SNAPSHOT_DIR
+    paths = sorted(p for p in snap_dir.glob("update-*") if SNAPSHOT_PATTERN.match(p.name))
+    last = checkpoint_dir(run_dir / CHECKPOINT_DIR) / POLICY_FILE
+    if last.is_file():
+        paths.append(last)
+    if not paths:
+        raise ConfigError(
+            f"{run_dir}: no policy snapshots in {SNAPSHOT_DIR}/ and no {CHECKPOINT_DIR}/ "
+            "(is it a training run folder?)"
+        )
+    found: dict[str, Snapshot] = {}
+    for path in paths:
+        _, counters = read_policy_metadata(path)
+        digest = content_digest(path)
+        match = SNAPSHOT_PATTERN.match(path.name)
+        update = int(counters.get("update", match.group(1) if match else -1))
+        label = path.relative_to(run_dir).as_posix()
+        found.setdefault(
+            digest, Snapshot(path, label, update, int(counters.get("env_steps", 0)), digest)
+        )
+    return sorted(found.values(), key=lambda s: (s.update, s.label))
+
+
+# -- the per-mission log -----------------------------------------------------------------
+class ScoreLog:
+    """Append-only ``missions.csv`` of scored missions that survives being killed."""
+
+    def __init__(self, folder: Path, protocol: ValidationProtocol) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        self.path = folder / MISSIONS_FILE
+        proto_path = folder / PROTOCOL_FILE
+        fingerprint = json.loads(json.dumps(protocol.fingerprint()))
+        if proto_path.exists():
+            try:
+                stored = json.loads(proto_path.read_text())
+            except json.JSONDecodeError:
+                raise ConfigError(f"{proto_path}: corrupt protocol file") from None
+            diff = sorted(k for k in fingerprint if stored.get(k) != fingerprint[k])
+            if diff:
+                raise ConfigError(
+                    f"{folder} holds scores of another protocol ({', '.join(diff)} differ); "
+                    "move it away to validate with these settings"
+                )
+        else:
+            atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
+        self.rows: dict[Key, dict[str, str]] = {}
+        if self.path.exists():
+            self._recover()
+        else:
+            atomic_write_text(self.path, ",".join(LOG_COLUMNS) + "\n")
+
+    def _recover(self) -> None:
+        lines = self.path.read_text().split("\n")
+        complete, tail = lines[:-1], lines[-1]  # text after the last newline is partial
+        if not complete or complete[0].split(",") != list(LOG_COLUMNS):
+            raise ConfigError(f"{self.path}: not a validation log written by ipp3d validate")
+        good = [complete[0]]
+        for line in complete[1:]:
+            fields = next(csv.reader([line]), None)
+            if not fields or len(fields) != len(LOG_COLUMNS):
+                continue
+            row = dict(zip(LOG_COLUMNS, fields, strict=True))
+            try:
+                for name in _NUMERIC_COLUMNS:
+                    float(row[name])
+                key = (row["digest"], int(row["world_seed"]), int(row["trial"]))
+            except ValueError:
+                continue
+            if key not in self.rows:
+                self.rows[key] = row
+                good.append(line)
+        if tail or len(good) != len(complete):
+            atomic_write_text(self.path, "\n".join(good) + "\n")
+
+    def append(self, row: dict[str, Any]) -> None:
+        """Write one scored mission durably."""
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow([row[k] for k in LOG_COLUMNS])
+        with self.path.open("a") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        record = {k: str(row[k]) for k in LOG_COLUMNS}
+        self.rows[(record["digest"], int(record["world_seed"]), int(record["trial"]))] = record
+
+    def scores(self, snapshot: Snapshot, worlds: range, trials: int) -> list[float] | None:
+        """% discovered of every mission of ``snapshot`` on ``worlds`` (None if incomplete)."""
+        out = []
+        for w in worlds:
+            for t in range(trials):
+                row = self.rows.get((snapshot.digest, w, t))
+                if row is None:
+                    return None
+                out.append(float(row["discovered_pct"]))
+        return out
+
+
+# -- running missions --------------------------------------------------------------------
+Task = tuple[Snapshot, MissionSpec]
+
+
+def _tasks(
+    snapshots: Sequence[Snapshot], worlds: range, protocol: ValidationProtocol, log: ScoreLog
+) -> list[Task]:
+    config = protocol.config.replace(budget=protocol.budget).to_dict()
+    tasks = []
+    for snap in snapshots:
+        options = {"checkpoint": str(snap.path.resolve())}
+        for w in worlds:
+            for t in range(protocol.trials):
+                if (snap.digest, w, t) not in log.rows:
+                    spec = MissionSpec("rl", w, t, SCENARIO, protocol.budget, config, options)
+                    tasks.append((snap, spec))
+    return tasks
+
+
+def _init_worker() -> None:
+    """One thread per pool worker; exit if the validating process dies."""
+    exit_with_parent()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _score(spec: MissionSpec) -> dict[str, Any]:
+    return run_spec(spec, (spec.budget,))
+
+
+def _run_tasks(
+    tasks: Sequence[Task], workers: int, on_done: Callable[[Snapshot, dict[str, Any]], None]
+) -> None:
+    """Score ``tasks`` in this process (``workers <= 1``) or a spawned process pool."""
+    if workers <= 1:
+        for snap, spec in tasks:
+            on_done(snap, _score(spec))
+        return
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+        queue = iter(tasks)
+        in_flight: dict[Future, Snapshot] = {}
+
+        def submit() -> None:
+            task = next(queue, None)
+            if task is not None:
+                in_flight[pool.submit(_score, task[1])] = task[0]
+
+        for _ in range(_IN_FLIGHT_PER_WORKER * workers):
+            submit()
+        while in_flight:
+            done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+            for fut in done:
+                snap = in_flight.pop(fut)
+                on_done(snap, fut.result())
+                submit()
+
+
+# -- selection ---------------------------------------------------------------------------
+@dataclasses.dataclass
+class SnapshotScores:
+    """The validation scores of one snapshot (None: set not scored completely)."""
+
+    snapshot: Snapshot
+    a: list[float] | None
+    b: list[float] | None = None
+
+    @property
+    def mean_a(self) -> float | None:
+        """Mean % discovered on set A."""
+        return _mean(self.a)
+
+    @property
+    def mean_b(self) -> float | None:
+        """Mean % discovered on set B."""
+        return _mean(self.b)
+
+    @property
+    def mean_all(self) -> float | None:
+        """Mean % discovered over every mission of sets A and B."""
+        return _mean((self.a or []) + (self.b or [])) if self.a is not None else None
+
+
+def _mean(values: list[float] | None) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def candidates(scores: Sequence[SnapshotScores], top: int) -> list[SnapshotScores]:
+    """The ``top`` best snapshots on set A and the last one (by update), in update order."""
+    by_a = sorted(scores, key=lambda s: (-(s.mean_a or 0.0), s.snapshot.update))
+    chosen = {id(s) for s in by_a[:top]}
+    last = max(scores, key=lambda s: (s.snapshot.update, s.snapshot.label))
+    chosen.add(id(last))
+    return [s for s in scores if id(s) in chosen]
+
+
+def select(pool: Sequence[SnapshotScores]) -> SnapshotScores:
+    """The best mean over sets A and B (ties: the earlier update)."""
+    return min(pool, key=lambda s: (-(s.mean_all or 0.0), s.snapshot.update))
+
+
+@dataclasses.dataclass
+class ValidationResult:
+    """Every snapshot's scores, the candidates scored on set B and the selected one."""
+
+    protocol: ValidationProtocol
+    scores: list[SnapshotScores]
+    candidates: list[SnapshotScores]
+    selected: SnapshotScores
+    failures: list[str]
+    """Error messages of missions that failed (not logged: a rerun retries them)."""
+
+
+def validate_run(
+    run_dir: Path,
+    protocol: ValidationProtocol,
+    workers: int = 1,
+    progress: bool = True,
+) -> ValidationResult:
+    """Score ``run_dir``'s snapshots (resuming its log), select one, write the summary."""
+    from tqdm import tqdm
+
+    run_dir = Path(run_dir)
+    snapshots = find_snapshots(run_dir)
+    log = ScoreLog(run_dir / LOG_DIR, protocol)
+    failures: list[str] = []
+
+    def score(pending: Sequence[Snapshot], worlds: range, desc: str) -> None:
+        tasks = _tasks(pending, worlds, protocol, log)
+        total = len(pending) * len(worlds) * protocol.trials
+        bar = tqdm(
+            total=total, initial=total - len(tasks), desc=desc, unit="mission", disable=not progress
+        )
+
+        def on_done(snap: Snapshot, row: dict[str, Any]) -> None:
+            bar.update(1)
+            if row.get("error"):
+                failures.append(f"{snap.label} world {row['world_seed']}: {row['error']}")
+                bar.set_postfix(errors=len(failures), refresh=False)
+                return
+            log.append(
+                {
+                    **row,
+                    "digest": snap.digest,
+                    "snapshot": snap.label,
+                    "update": snap.update,
+                    "env_steps": snap.env_steps,
+                }
+            )
+
+        try:
+            _run_tasks(tasks, workers, on_done)
+        finally:
+            bar.close()
+
+    a, b = protocol.set_a, protocol.set_b
+    score(snapshots, a, f"val A {a.start}–{a.stop - 1}")
+    scores = [SnapshotScores(s, log.scores(s, a, protocol.trials)) for s in snapshots]
+    complete = [s for s in scores if s.a is not None]
+    if not complete:
+        raise RuntimeError(f"no snapshot could be scored: {failures[0]}")
+    pool = candidates(complete, protocol.top) if len(b) else complete
+    if len(b):
+        score([s.snapshot for s in pool], b, f"val B {b.start}–{b.stop - 1}")
+    for s in scores:
+        s.b = log.scores(s.snapshot, b, protocol.trials) if len(b) else None
+    scored = [s for s in pool if not len(b) or s.b is not None]
+    result = ValidationResult(protocol, scores, pool, select(scored or complete), failures)
+    write_summary(run_dir, result)
+    return result
+
+
+# -- outputs -----------------------------------------------------------------------------
+def _csv_value(value: float | None) -> str:
+    return "" if value is None else str(round(value, SUMMARY_DIGITS))
+
+
+def _md_value(value: float | None) -> str:
+    return "" if value is None else f"{value:.2f}"
+
+
+def write_summary(run_dir: Path, result: ValidationResult) -> None:
+    """``validation.csv`` (one row per snapshot) and ``validation.md`` (the table)."""
+    p = result.protocol
+    col_a = p.column(p.set_a, "a")
+    col_b = p.column(p.set_b, "b") if len(p.set_b) else None
+    columns = ["update", "env_steps", col_a] + ([col_b] if col_b else [])
+    rows = []
+    for s in result.scores:
+        row = {"update": s.snapshot.update, "env_steps": s.snapshot.env_steps}
+        row[col_a] = _csv_value(s.mean_a)
+        if col_b:
+            row[col_b] = _csv_value(s.mean_b)
+        rows.append(row)
+    write_csv(run_dir / SUMMARY_FILE, columns, rows)
+    atomic_write_text(run_dir / TABLE_FILE, table_markdown(run_dir, result))
+
+
+def _span(worlds: range) -> str:
+    return f"{worlds.start}–{worlds.stop - 1}"
+
+
+def table_markdown(run_dir: Path, result: ValidationResult) -> str:
+    """The validation table of a run, the selected snapshot in bold."""
+    p = result.protocol
+    a, b = p.set_a, p.set_b
+    everything = range(a.start, b.stop if len(b) else a.stop)
+    head = ["snapshot", "update", "interactions", f"A {_span(a)}"]
+    if len(b):
+        head += [f"B {_span(b)}", f"all {_span(everything)}"]
+    lines = [
+        f"# Validation of `{run_dir.name}`",
+        "",
+        f"% targets discovered by the `rl` planner (argmax) with each snapshot: "
+        f"{SCENARIO}-layout worlds, budget {p.budget:g}, {p.trials} trial(s) per world. "
+        f"Every snapshot on A; the {p.top} best on A and the last also on B; selected: the "
+        f"best mean over {_span(everything)}.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|---|" + "---:|" * (len(head) - 1),
+    ]
+    for s in result.scores:
+        cells = [f"`{s.snapshot.label}`", str(s.snapshot.update), f"{s.snapshot.env_steps:,}"]
+        cells.append(_md_value(s.mean_a))
+        if len(b):
+            cells += [_md_value(s.mean_b), _md_value(s.mean_all) if s.b is not None else ""]
+        if s is result.selected:
+            cells = [f"**{c}**" if c else c for c in cells]
+        lines.append("| " + " | ".join(cells) + " |")
+    sel = result.selected
+    lines += [
+        "",
+        f"Selected: `{sel.snapshot.label}` (update {sel.snapshot.update}, "
+        f"{sel.snapshot.env_steps:,} interactions), {_md_value(sel.mean_all)} % over "
+        f"worlds {_span(everything)}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def copy_selected(result: ValidationResult, folder: Path) -> Path:
+    """Copy the selected snapshot to ``folder/policy.safetensors`` (atomically)."""
+    from ipp3d.policy.checkpoint import POLICY_FILE
+
+    target = Path(folder) / POLICY_FILE
+    atomic_write_bytes(target, result.selected.snapshot.path.read_bytes())
+    return target
