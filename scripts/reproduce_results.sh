@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# Re-run every benchmark whose outputs are committed under docs/ (docs/results.md lists
+# them). Each benchmark resumes in its folder; with --fresh the folders are emptied first.
+# About 40 min on an idle 2-core machine, most of it the search planners of Table I.
+#
+#   bash scripts/reproduce_results.sh [--fresh] [--only NAME ...]
+#
+# NAME: main, rl-main, no-occlusion, table1-search, realistic, behaviour.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export OPENBLAS_NUM_THREADS=1
+ipp3d=.venv/bin/ipp3d
+
+fresh=0
+only=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --fresh) fresh=1 ;;
+    --only) shift; only+=("$1") ;;
+    *) echo "unknown argument: $1" >&2; exit 2 ;;
+  esac
+  shift
+done
+
+wanted() {
+  [ ${#only[@]} -eq 0 ] && return 0
+  local n
+  for n in "${only[@]}"; do [ "$n" = "$1" ] && return 0; done
+  return 1
+}
+
+folder() {  # prepare an output folder (emptied with --fresh)
+  if [ "$fresh" = 1 ]; then rm -rf "$1"; fi
+  mkdir -p "$1"
+}
+
+if wanted main; then
+  folder docs/results/main
+  $ipp3d benchmark --planners random,greedy --worlds 25 --trials 20 --budget 10 \
+    --out docs/results/main
+fi
+if wanted rl-main; then
+  folder docs/rl/main
+  $ipp3d benchmark --planners rl,greedy,random --worlds 25 --trials 20 --budget 10 \
+    --out docs/rl/main
+fi
+if wanted no-occlusion; then
+  folder docs/results/main-no-occlusion
+  $ipp3d benchmark --planners random,greedy,rl --worlds 25 --trials 20 --budget 10 \
+    --set sensor.occlusion=false --out docs/results/main-no-occlusion
+fi
+if wanted table1-search; then
+  folder docs/results/table1-search
+  $ipp3d benchmark --planners oracle,cmaes,rig-tree,mcts --worlds 25 --trials 2 --budget 10 \
+    --planner-option cmaes.step_time=0.1 --planner-option rig-tree.step_time=0.1 \
+    --planner-option mcts.step_time=0.1 --out docs/results/table1-search
+  folder docs/results/table1
+  $ipp3d report docs/rl/main docs/results/table1-search --out docs/results/table1
+fi
+if wanted realistic; then
+  folder docs/results/realistic-orchard
+  $ipp3d benchmark --planners rl,random,oracle --scenario realistic-orchard --worlds 1 \
+    --seed0 0 --trials 10 --budget 7.5 --out docs/results/realistic-orchard
+fi
+if wanted behaviour; then
+  mkdir -p docs/results/behaviour
+  .venv/bin/python benchmarks/behaviour.py --planners rl,greedy,random --worlds 25 --trials 4 \
+    --json docs/results/behaviour/occlusion.json | tee docs/results/behaviour/occlusion.md
+  .venv/bin/python benchmarks/behaviour.py --planners rl,greedy,random --worlds 25 --trials 4 \
+    --set sensor.occlusion=false --json docs/results/behaviour/no-occlusion.json \
+    | tee docs/results/behaviour/no-occlusion.md
+fi
