@@ -1,7 +1,7 @@
 """The ``ipp3d`` command line: mission, train, validate, benchmark, report, world, planners.
 
 Errors caused by the user (bad arguments, files or config values) print one line,
-``ipp3d: error: ...``, and exit with code 2; nothing is left half-written.
+``ipp3d <command>: error: ...``, and exit with code 2; nothing is left half-written.
 """
 
 from __future__ import annotations

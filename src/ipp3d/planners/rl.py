@@ -37,7 +37,11 @@ def resolve_checkpoint(checkpoint: str | None) -> Path:
         return shipped_policy_path()
     path = Path(checkpoint).expanduser()
     if path.is_dir():
-        for candidate in (path / POLICY_FILE, path / "checkpoint" / POLICY_FILE):
+        from ipp3d.policy.checkpoint import checkpoint_dir
+
+        # a run folder: its checkpoint, or the previous one if a replacement was cut short
+        resumable = checkpoint_dir(path / "checkpoint") / POLICY_FILE
+        for candidate in (path / POLICY_FILE, resumable):
             if candidate.is_file():
                 return candidate
         raise CheckpointError(f"{path}: no {POLICY_FILE} in this folder or its checkpoint/")

@@ -1,0 +1,38 @@
+"""The ``rl`` planner's ``checkpoint`` option: a weights file or a run folder."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from ipp3d.errors import CheckpointError
+from ipp3d.planners.rl import POLICY_FILE, resolve_checkpoint, shipped_policy_path
+
+
+def test_a_weights_file_or_none(tmp_path: Path) -> None:
+    assert resolve_checkpoint(None) == shipped_policy_path()
+    assert resolve_checkpoint(str(tmp_path / "w.safetensors")) == tmp_path / "w.safetensors"
+
+
+def test_a_run_folder_resolves_to_its_checkpoint(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    (run / "checkpoint").mkdir(parents=True)
+    shutil.copy(shipped_policy_path(), run / "checkpoint" / POLICY_FILE)
+    (run / "checkpoint" / "trainer.pt").write_bytes(b"state")
+    assert resolve_checkpoint(str(run)) == run / "checkpoint" / POLICY_FILE
+
+
+def test_a_run_cut_during_a_checkpoint_replacement_uses_the_previous_one(tmp_path: Path) -> None:
+    # killed between "checkpoint -> checkpoint.old" and "new -> checkpoint"
+    run = tmp_path / "run"
+    (run / "checkpoint.old").mkdir(parents=True)
+    shutil.copy(shipped_policy_path(), run / "checkpoint.old" / POLICY_FILE)
+    (run / "checkpoint.old" / "trainer.pt").write_bytes(b"state")
+    assert resolve_checkpoint(str(run)) == run / "checkpoint.old" / POLICY_FILE
+
+
+def test_a_folder_without_weights_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointError, match="no policy.safetensors"):
+        resolve_checkpoint(str(tmp_path))
