@@ -34,5 +34,5 @@ def test_a_run_cut_during_a_checkpoint_replacement_uses_the_previous_one(tmp_pat
 
 
 def test_a_folder_without_weights_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(CheckpointError, match="no policy.safetensors"):
+    with pytest.raises(CheckpointError, match=r"no policy\.safetensors"):
         resolve_checkpoint(str(tmp_path))
