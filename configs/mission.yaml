@@ -4,6 +4,7 @@
 budget: 10.0
 max_steps: 256
 obs_interval: 0.2
+arrival_shot: true  # also observe on arrival (pure turns too); false: path shots only
 initial_scan: true
 orchard:
   n_trees: 25
@@ -32,6 +33,7 @@ orchard:
   - 1.5707963267948966
   max_layout_tries: 10000
 sensor:
+  model: camera  # camera (ray-cast, occluding) or pyramid (see-through voxel set)
   fov_h_deg: 90.0
   fov_v_deg: 90.0
   max_range: 0.24

@@ -22,6 +22,9 @@ class MissionConfig(Config):
     """The mission is truncated after this many executed actions."""
     obs_interval: float = 0.2
     """Travel distance h between observations (the residual carries over steps)."""
+    arrival_shot: bool = True
+    """Take an observation on arrival at every action, pure turns included (False: only
+    the equidistant shots along the path, as in the paper's code)."""
     initial_scan: bool = True
     """Take one observation in every yaw at the start (a 360-degree scan)."""
     orchard: OrchardConfig = dataclasses.field(default_factory=OrchardConfig)

@@ -1,8 +1,10 @@
 """One mission, step by step: move, sense, fuse, update the GP, reward, rebuild the graph.
 
-:class:`Mission` owns the true world's camera, the belief map, the GP and the current
-dynamic graph. Call :meth:`Mission.step` with a node index of :attr:`Mission.graph`
-(graph planners and RL agents) or :meth:`Mission.fly_to` with any pose (scripted paths).
+:class:`Mission` owns the sensor bound to the true world (any
+:class:`~ipp3d.sensing.base.Sensor`; by default the model ``config.sensor`` names), the
+belief map, the GP and the current dynamic graph. Call :meth:`Mission.step` with a node
+index of :attr:`Mission.graph` (graph planners and RL agents) or :meth:`Mission.fly_to`
+with any pose (scripted paths).
 """
 
 from __future__ import annotations
@@ -19,20 +21,24 @@ from ipp3d.errors import ConfigError, IllegalActionError
 from ipp3d.graph.dynamic_graph import DynamicGraph, GraphBuilder, action_cost
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.reward import Reward, combine, high_interest, workspace_actions
-from ipp3d.sensing.camera import Camera
+from ipp3d.sensing.base import Sensor
+from ipp3d.sensing.models import make_sensor
 from ipp3d.world.pose import Pose, same_yaw, wrap_yaw
 from ipp3d.world.traversal import segment_blocked, traversal_buffer
 from ipp3d.world.voxels import FREE
 from ipp3d.world.world import World
 
 _BUDGET_EPS = 1e-12
+_SHOT_EPS = 1e-9
+"""Slack when counting the equidistant shots of a leg without an arrival shot: a shot
+point that float noise puts just past the leg's end still belongs to this leg."""
 
 
 class StepTiming(NamedTuple):
     """Wall-clock seconds spent in each part of the last step."""
 
     sense: float
-    """Ray casting and belief fusion of all observations of the step."""
+    """Sensing and belief fusion of all observations of the step."""
     gp_update: float
     graph: float
     """Sampling and reachability of the new dynamic graph."""
@@ -53,7 +59,11 @@ class StepResult(NamedTuple):
 
 
 class Mission:
-    """A single informative-path-planning mission in a known true world."""
+    """A single informative-path-planning mission in a known true world.
+
+    ``sensor`` replaces the model that ``config.sensor`` names (it must be bound to
+    ``world``); the mission only calls its ``observe``.
+    """
 
     def __init__(
         self,
@@ -61,8 +71,13 @@ class Mission:
         config: MissionConfig | None = None,
         seed: int | np.random.SeedSequence = 0,
         budget: float | None = None,
+        sensor: Sensor | None = None,
     ) -> None:
         self.config = config = config or MissionConfig()
+        if sensor is not None and not isinstance(sensor, Sensor):
+            raise ConfigError(
+                f"sensor must have an observe(pose, belief) method, got {type(sensor).__name__}"
+            )
         self.world = world
         self.budget = float(budget if budget is not None else config.budget)
         if not self.budget > 0:
@@ -72,7 +87,7 @@ class Mission:
         res = world.resolution
         self.belief = BeliefMap(res)
         self.gp = IncrementalGP(config.gp)
-        self.camera = Camera(config.sensor, world)
+        self.sensor: Sensor = sensor if sensor is not None else make_sensor(config.sensor, world)
         self.graph_builder = GraphBuilder(config.graph, res)
         self._buf = traversal_buffer(res)
         self.expected_targets = world.scenario.expected_targets
@@ -99,6 +114,11 @@ class Mission:
         self._refresh_graph()
 
     # -- state ---------------------------------------------------------------------------
+    @property
+    def camera(self) -> Sensor:
+        """The mission's sensor (the name from when it was always the camera)."""
+        return self.sensor
+
     @property
     def remaining_budget(self) -> float:
         """Budget left to spend."""
@@ -166,22 +186,10 @@ class Mission:
         return self._execute(pose, cost)
 
     def _execute(self, target: Pose, cost: float) -> StepResult:
-        cfg = self.config
         a, b = self.pose.position, target.position
         length = float(np.linalg.norm(b - a))
         collided = bool(segment_blocked(self.world.labels, a, b, FREE, self._buf))
-        # observation points: every obs_interval of travel (residual carried) + arrival
-        h = cfg.obs_interval
-        first = h - self._residual
-        shots: list[Pose] = []
-        if length > 0:
-            n_between = max(0, math.ceil((length - first) / h - 1e-12)) if first < length else 0
-            for k in range(n_between):
-                s = first + k * h
-                p = a + (s / length) * (b - a)
-                shots.append(Pose(float(p[0]), float(p[1]), float(p[2]), target.yaw))
-            self._residual = (self._residual + length) % h
-        shots.append(target)
+        shots = self._shot_poses(a, b, length, target)
         before_mean, before_var = self._trace_set_before()
         found_before = self.targets_found
         obs_actions, utilities, t_sense = self._sense(shots)
@@ -189,7 +197,7 @@ class Mission:
         self.gp.add(obs_actions, utilities)
         t2 = time.perf_counter()
         new_targets = self.targets_found - found_before
-        reward = self._reward(before_mean, before_var, new_targets)
+        reward = self._reward(before_mean, before_var, new_targets, observed=bool(shots))
         t3 = time.perf_counter()
         self.pose = target
         self.budget_used = min(self.budget_used + cost, self.budget)
@@ -203,15 +211,44 @@ class Mission:
         return StepResult(reward, new_targets, cost, collided, len(shots), self.done)
 
     # -- internals -----------------------------------------------------------------------
+    def _shot_poses(self, a: np.ndarray, b: np.ndarray, length: float, target: Pose) -> list[Pose]:
+        """Where the step observes: every ``obs_interval`` of travel, plus the arrival.
+
+        The equidistant points continue the previous steps' (the travel since the last
+        one carries over). With ``arrival_shot`` the arrival pose is added (a pure turn
+        observes there once); without it only the equidistant points are taken, one that
+        falls on the arrival included, and a pure turn observes nothing.
+        """
+        h = self.config.obs_interval
+        arrival = self.config.arrival_shot
+        offsets: list[float] = []
+        if length > 0 and arrival:
+            first = h - self._residual
+            n_between = max(0, math.ceil((length - first) / h - 1e-12)) if first < length else 0
+            offsets = [first + k * h for k in range(n_between)]
+            self._residual = (self._residual + length) % h
+        elif length > 0:
+            travelled = self._residual + length
+            n_points = math.floor(travelled / h + _SHOT_EPS)
+            offsets = [min(k * h - self._residual, length) for k in range(1, n_points + 1)]
+            self._residual = max(travelled - n_points * h, 0.0)
+        shots: list[Pose] = []
+        for s in offsets:
+            p = a + (s / length) * (b - a)
+            shots.append(Pose(float(p[0]), float(p[1]), float(p[2]), target.yaw))
+        if arrival:
+            shots.append(target)
+        return shots
+
     def _sense(self, shots: list[Pose]) -> tuple[np.ndarray, np.ndarray, float]:
         t = time.perf_counter()
         actions = np.empty((len(shots), 4))
         utilities = np.empty(len(shots))
         for i, shot in enumerate(shots):
-            obs = self.camera.observe(shot, self.belief.labels)
-            self.discovered[obs.visible] = True
+            reading = self.sensor.observe(shot, self.belief.labels)
+            self.discovered[reading.visible] = True
             actions[i] = shot
-            utilities[i] = obs.visible.shape[0] / self.expected_targets
+            utilities[i] = reading.visible.shape[0] / self.expected_targets
         self.observation_poses.extend(shots)
         return actions, utilities, time.perf_counter() - t
 
@@ -222,11 +259,16 @@ class Mission:
         valid = self.graph.valid
         return self.graph_mean[valid], self.graph_var[valid]
 
-    def _reward(self, mean: np.ndarray, var: np.ndarray, new_targets: int) -> Reward:
+    def _reward(
+        self, mean: np.ndarray, var: np.ndarray, new_targets: int, observed: bool
+    ) -> Reward:
+        """The step's reward; a step without observations leaves the GP, so r_e is 0."""
         rc = self.config.reward
         in_set = high_interest(mean, var, rc)
         before = float(var[in_set].sum())
-        if self._ws_actions is not None:
+        if not observed:
+            after = before
+        elif self._ws_actions is not None:
             self._ws_mean, self._ws_var = self.gp.predict(self._ws_actions)
             after = float(self._ws_var[in_set].sum())
         elif in_set.any():

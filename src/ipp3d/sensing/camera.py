@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+import typing
+from typing import Literal
 
 import numpy as np
 
 from ipp3d.config import Config, require
+from ipp3d.sensing.base import Reading
 from ipp3d.sensing.raycast import cast_rays
 from ipp3d.world.pose import Pose
 from ipp3d.world.voxels import FREE, TARGET
@@ -24,11 +26,22 @@ voxels wide, so a voxel at the end of the range is crossed by about two rays per
 _ROUND_TOL = 1e-9
 """Slack when rounding the derived ray count up (float noise must not add a ray)."""
 
+SensorModel = Literal["camera", "pyramid"]
+"""Names of the shipped sensor models (see :data:`ipp3d.sensing.models.SENSOR_MODELS`)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class SensorConfig(Config):
-    """Camera model: field of view, range, ray density and occlusion mode."""
+    """Sensor model and its parameters: field of view, range, ray density, occlusion.
 
+    The ``camera`` model uses every field. The ``pyramid`` model (the reference
+    implementation's see-through voxel set, :class:`~ipp3d.sensing.pyramid.PyramidSensor`)
+    uses only ``max_range``: its shape is fixed and it never occludes.
+    """
+
+    model: SensorModel = "camera"
+    """``camera``: the ray-cast pinhole camera; ``pyramid``: the reference
+    implementation's see-through voxel pyramid (for comparison with the paper)."""
     fov_h_deg: float = 90.0
     """Horizontal field of view in degrees."""
     fov_v_deg: float = 90.0
@@ -43,6 +56,8 @@ class SensorConfig(Config):
     range and field of view, like the reference implementation."""
 
     def __post_init__(self) -> None:
+        models = typing.get_args(SensorModel)
+        require(self.model in models, f"model must be one of {list(models)}, got {self.model!r}")
         require(0 < self.fov_h_deg < 180, "fov_h_deg must be in (0, 180)")
         require(0 < self.fov_v_deg < 180, "fov_v_deg must be in (0, 180)")
         require(0 < self.max_range <= 2.0, "max_range must be in (0, 2]")
@@ -69,19 +84,11 @@ class SensorConfig(Config):
         return min(max(n, MIN_RAYS_PER_AXIS), MAX_RAYS_PER_AXIS)
 
 
-class Observation(NamedTuple):
-    """What one camera shot saw."""
-
-    pose: Pose
-    """Where the shot was taken."""
-    visible: np.ndarray
-    """Ids of all targets hit by a ray (int64), new or not."""
-
-
 class Camera:
     """Ray-casting camera bound to a true world; writes what it sees into a belief grid.
 
-    ``rays_per_axis`` is the ray count in use, :meth:`SensorConfig.rays_for` of the world's
+    A :class:`~ipp3d.sensing.base.Sensor`: the targets of its readings are those hit by a
+    ray. ``rays_per_axis`` is the ray count in use, :meth:`SensorConfig.rays_for` of the world's
     resolution; the ray directions are computed once here, not per shot.
     """
 
@@ -113,7 +120,7 @@ class Camera:
         d[:, 2] = loc[:, 2]
         return d
 
-    def observe(self, pose: Pose, belief: np.ndarray) -> Observation:
+    def observe(self, pose: Pose, belief: np.ndarray) -> Reading:
         """Take one shot from ``pose``: update ``belief`` in place, return the targets seen."""
         self._shots += 1
         dirs = self.ray_directions(pose.yaw)
@@ -134,4 +141,4 @@ class Camera:
             self._shots,
             self._hits,
         )
-        return Observation(pose, self._hits[:n].copy())
+        return Reading(pose, self._hits[:n].copy())

@@ -16,7 +16,7 @@ _INF = 1e30
 
 
 @numba.njit(cache=True, nogil=True)
-def _slot_of(keys: np.ndarray, key: int) -> int:
+def slot_of(keys: np.ndarray, key: int) -> int:
     """Index of ``key`` in the sorted array ``keys``, or -1 when it is absent."""
     lo = 0
     hi = keys.shape[0]
@@ -84,7 +84,7 @@ def cast_rays(
             belief[ix, iy, iz] = lab
             if lab != free:
                 if lab == target:
-                    s = _slot_of(slot_keys, (ix * res + iy) * res + iz)
+                    s = slot_of(slot_keys, (ix * res + iy) * res + iz)
                     if s >= 0 and stamp[s] != stamp_value:
                         stamp[s] = stamp_value
                         for k in range(slot_start[s], slot_start[s + 1]):
