@@ -326,3 +326,27 @@ def test_oracle_improve_time_bounds_the_improvement_rounds(small_world: World) -
     assert rounds(0.5, 1.0) == 0
     assert rounds(1.5, 1.0) == 1
     assert rounds(free + 0.5, 1.0) == free
+
+
+def test_oracle_plans_with_the_missions_sensor_model(
+    small_world: World, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import ipp3d.planners.oracle as oracle_module
+    from ipp3d.sensing.pyramid import PyramidSensor
+
+    built = []
+    real = oracle_module.make_sensor
+
+    def recording(config, world):
+        sensor = real(config, world)
+        built.append(sensor)
+        return sensor
+
+    monkeypatch.setattr(oracle_module, "make_sensor", recording)
+    config = MissionConfig(budget=1.0).with_overrides(["sensor.model=pyramid"])
+    mission = Mission(small_world, config, seed=0)
+    planner = make_planner("oracle")
+    planner.reset(mission, np.random.default_rng(0))
+    planner.plan(mission)
+    assert built
+    assert all(isinstance(s, PyramidSensor) for s in built)

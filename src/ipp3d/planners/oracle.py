@@ -57,7 +57,7 @@ from ipp3d.planners.base import (
     PlannerConfig,
     register,
 )
-from ipp3d.sensing.camera import Camera
+from ipp3d.sensing.models import make_sensor
 from ipp3d.world.pose import Pose, wrap_yaw
 from ipp3d.world.scenario import Crown, Scenario, Tree
 from ipp3d.world.traversal import segment_blocked
@@ -271,7 +271,7 @@ class OraclePlanner(AnytimePlanner):
         keep = ~np.all(slots == voxel_index(scenario.start.position, res), axis=1)
         slots, weight = slots[keep], weight[keep]
         virtual = World(dataclasses.replace(bare, targets=voxel_centre(slots, res)))
-        camera = Camera(mission.config.sensor, virtual)
+        camera = make_sensor(mission.config.sensor, virtual)  # the mission's sensor model
         scratch = np.zeros_like(virtual.labels)
         rows, cols = [], []
         for i, view in enumerate(views):
