@@ -1,0 +1,102 @@
+"""Golden trajectories: every planner flies exactly the recorded path on small worlds.
+
+Search planners run on a fixed iteration limit with a step time no decision can reach,
+so the clock never matters and a run is a pure function of the seeds. A trajectory is
+recorded as the pose after every step rounded to ``ROUND_DIGITS`` decimals plus the
+targets found so far; the files in ``tests/golden/`` hold one planner each, so a change
+that is meant to alter one planner's flight replaces exactly that planner's file.
+
+Regenerate a planner's goldens (only when its behaviour is meant to change) with::
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python tests/test_golden_trajectories.py PLANNER ...
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import pytest
+
+from ipp3d.evaluation.runner import run_mission
+from ipp3d.mission import MissionConfig
+from ipp3d.planners import make_planner
+from ipp3d.world import OrchardConfig, World, random_orchard
+
+GOLDEN_DIR = Path(__file__).parent / "golden"
+ROUND_DIGITS = 9
+"""Poses are compared after rounding to 1e-9 (float noise below that is not behaviour)."""
+HUGE_STEP_TIME = 1e6
+"""A per-decision compute budget no test decision reaches: the iteration limit decides."""
+PLANNER_OPTIONS: dict[str, dict[str, Any]] = {
+    "random": {},
+    "greedy": {},
+    "rig-tree": {"max_iterations": 30, "step_time": HUGE_STEP_TIME},
+    "mcts": {"max_iterations": 30, "step_time": HUGE_STEP_TIME},
+    "cmaes": {"max_iterations": 4, "step_time": HUGE_STEP_TIME},
+    "oracle": {"improve_time": HUGE_STEP_TIME},
+    "rl": {},
+}
+"""Every golden planner with the options that make its search a fixed amount of work."""
+WORLDS: dict[str, tuple[int, OrchardConfig | None, float]] = {
+    "orchard-1000": (1000, None, 1.5),
+    "orchard-1001": (1001, None, 1.5),
+    "small-7": (7, OrchardConfig(n_trees=8, targets_range=(80, 80)), 1.2),
+}
+"""``name: (orchard seed, orchard config or the default, mission budget)``."""
+MISSION_SEED = 0
+
+
+@cache
+def _world(name: str) -> World:
+    seed, config, _ = WORLDS[name]
+    return World(random_orchard(seed, config) if config is not None else random_orchard(seed))
+
+
+def fly(planner_name: str, world_name: str) -> dict[str, Any]:
+    """The recorded flight of ``planner_name`` on world ``world_name``."""
+    budget = WORLDS[world_name][2]
+    planner = make_planner(planner_name, PLANNER_OPTIONS[planner_name])
+    result = run_mission(
+        _world(world_name), planner, MissionConfig(budget=budget), seed=MISSION_SEED
+    )
+    steps = [
+        [round(r[k], ROUND_DIGITS) for k in ("x", "y", "z", "yaw")] + [int(r["targets_found"])]
+        for r in result.trajectory
+    ]
+    return {"steps": steps, "targets_found": result.mission.targets_found}
+
+
+def _golden_path(planner_name: str) -> Path:
+    return GOLDEN_DIR / f"{planner_name}.json"
+
+
+@pytest.mark.parametrize("world_name", list(WORLDS))
+@pytest.mark.parametrize("planner_name", list(PLANNER_OPTIONS))
+def test_trajectory_matches_the_golden(planner_name: str, world_name: str) -> None:
+    golden = json.loads(_golden_path(planner_name).read_text())[world_name]
+    flown = fly(planner_name, world_name)
+    assert flown["targets_found"] == golden["targets_found"]
+    assert len(flown["steps"]) == len(golden["steps"])
+    for i, (got, want) in enumerate(zip(flown["steps"], golden["steps"], strict=True)):
+        assert got == want, f"{planner_name} on {world_name}: step {i} differs"
+
+
+def regenerate(planner_names: list[str]) -> None:
+    """Rewrite the golden files of ``planner_names`` from the current code."""
+    GOLDEN_DIR.mkdir(exist_ok=True)
+    for name in planner_names:
+        flights = {world: fly(name, world) for world in WORLDS}
+        _golden_path(name).write_text(json.dumps(flights, indent=1) + "\n")
+        found = {world: flight["targets_found"] for world, flight in flights.items()}
+        print(f"{name}: targets found {found}")
+
+
+if __name__ == "__main__":
+    regenerate(sys.argv[1:] or list(PLANNER_OPTIONS))
