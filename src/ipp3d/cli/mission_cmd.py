@@ -56,6 +56,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--path", type=Path, help="waypoint file (CSV/JSON) for --planner waypoints")
     p.add_argument("--checkpoint", type=Path, help="policy weights or run folder for --planner rl")
     p.add_argument("--gif", action="store_true", help="also write mission.gif step by step")
+    p.add_argument(
+        "--html",
+        action="store_true",
+        help="also write mission.html: interactive 3D scene with a step slider (self-contained)",
+    )
     p.add_argument("--no-occlusion", action="store_true", help="see-through sensor mode")
     p.add_argument(
         "--planner-option",
@@ -98,6 +103,12 @@ def run(args: argparse.Namespace) -> int:
             world, title=f"{args.planner} on {scenario.name or scenario_label}"
         )
 
+    record = None
+    if args.html:
+        from ipp3d.viz.html import MissionRecord
+
+        record = MissionRecord(world)
+
     bar = tqdm(
         total=round(config.budget, 3),
         desc=f"mission ({args.planner})",
@@ -111,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
         bar.refresh()
         if animator is not None:
             animator.capture(mission)
+        if record is not None:
+            record.capture(mission)
 
     try:
         result = run_mission(
@@ -136,14 +149,15 @@ def run(args: argparse.Namespace) -> int:
 
     from ipp3d.viz.plot import plot_mission
 
+    title = f"{args.planner} on {scenario.name or scenario_label}"
     with writing_output(out):
-        plot_mission(
-            result,
-            out / "mission.png",
-            title=f"{args.planner} on {scenario.name or scenario_label}",
-        )
+        plot_mission(result, out / "mission.png", title=title)
         if animator is not None:
             animator.save_gif(out / "mission.gif")
+        if record is not None:
+            from ipp3d.viz.html import write_mission_html
+
+            write_mission_html(out / "mission.html", record, title=title)
         write_csv(out / "trajectory.csv", TRAJECTORY_COLUMNS, result.trajectory)
         scenario.save(out / "scenario.json")
         atomic_write_text(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
