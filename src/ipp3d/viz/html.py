@@ -37,7 +37,6 @@ from ipp3d.viz.plot import (
     VIEW_AZIMUTH,
     VIEW_ELEVATION,
     YAW_COLOUR,
-    _box_corners,
 )
 
 if TYPE_CHECKING:
@@ -50,10 +49,12 @@ DECIMALS = 4
 """Coordinates and values in the page are rounded to this many decimals."""
 GRAPH_VALUE_LABEL = "GP mean utility"
 """What colours a candidate position: the GP's predicted mean of its best yaw."""
-GRAPH_COLOURSCALE = [[0.0, "#f2c8fa"], [0.5, "#b15fd3"], [1.0, "#3b0a58"]]
+GRAPH_COLOURSCALE = ((0.0, "#f2c8fa"), (0.5, "#b15fd3"), (1.0, "#3b0a58"))
 """Light to dark purple (the still's graph colour), apart from the green of found targets."""
 
 PAGE_HEIGHT_PX = 800
+DIV_ID = "mission"
+"""The id of the page's plot element (scripts reach the figure through it)."""
 SCENE_DOMAIN_X = (0.0, 0.72)
 CURVE_DOMAIN_X = (0.76, 0.99)
 CURVE_DOMAIN_Y = (0.58, 0.94)
@@ -61,8 +62,8 @@ COLOURBAR_Y = 0.4
 LEGEND_Y = 0.3
 CAMERA_DISTANCE = 2.0
 """Distance of the initial viewpoint from the scene's centre (plotly's box units)."""
-CAMERA_CENTRE = {"x": 0.0, "y": 0.0, "z": -0.1}
-"""The view aims a little below the box centre: the box's low front corner stays in view."""
+CAMERA_CENTRE_Z = -0.1
+"""The view aims a little below the box's centre: the box's low front corner stays in view."""
 
 MESH_OPACITY_TREES = 0.28
 MESH_OPACITY_OBSTACLES = 0.5
@@ -125,6 +126,7 @@ _BOX_TRIANGLES = (
     (1, 7, 3),
 )
 """The 12 triangles of a box's faces, as indices into :func:`_box_corners`."""
+_CORNER_BITS = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1
 _BOX_EDGES = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7))
 _BOX_EDGES += ((0, 4), (1, 5), (2, 6), (3, 7))
 _PLAY_ARGS = {"frame": {"duration": FRAME_MS, "redraw": True}, "transition": {"duration": 0}}
@@ -202,7 +204,7 @@ def write_mission_html(path: Path | str, record: MissionRecord, title: str | Non
     """Write the recorded mission as one self-contained interactive HTML page.
 
     ``title`` (typically "planner on world") heads the page. Returns the file's size in
-    bytes (about 4.7 MB of it is plotly's embedded JavaScript).
+    bytes (about 4.8 MB of it is plotly's embedded JavaScript).
     """
     html = pio.to_html(
         mission_figure(record, title),
@@ -212,7 +214,7 @@ def write_mission_html(path: Path | str, record: MissionRecord, title: str | Non
         auto_play=False,
         default_width="100%",
         default_height=f"{PAGE_HEIGHT_PX}px",
-        div_id="mission",
+        div_id=DIV_ID,
         config={"displaylogo": False, "responsive": True, "scrollZoom": True},
         validate=True,
     )
@@ -599,7 +601,11 @@ def _layout(record: MissionRecord, heading: str, last_index: int) -> dict[str, A
         "scene": {
             "domain": {"x": list(SCENE_DOMAIN_X), "y": [0.08, 1.0]},
             **_scene_axes(scenario.metric_scale),
-            "camera": {"eye": eye, "up": {"x": 0, "y": 0, "z": 1}, "center": CAMERA_CENTRE},
+            "camera": {
+                "eye": eye,
+                "up": {"x": 0, "y": 0, "z": 1},
+                "center": {"x": 0, "y": 0, "z": CAMERA_CENTRE_Z},
+            },
             "uirevision": "mission",
         },
         "xaxis": {
@@ -617,7 +623,7 @@ def _layout(record: MissionRecord, heading: str, last_index: int) -> dict[str, A
         "coloraxis": {
             "cmin": lo,
             "cmax": hi,
-            "colorscale": GRAPH_COLOURSCALE,
+            "colorscale": [list(c) for c in GRAPH_COLOURSCALE],
             "colorbar": {
                 "title": {"text": f"{GRAPH_VALUE_LABEL} of a candidate (best yaw)", "side": "top"},
                 "orientation": "h",
@@ -721,6 +727,11 @@ def _title(heading: str, record: MissionRecord, i: int) -> str:
 
 
 # -- helpers ----------------------------------------------------------------------------------
+def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The 8 corners of a box; corner ``k`` takes ``hi`` on axis ``d`` when bit ``d`` is set."""
+    return np.where(_CORNER_BITS == 1, hi, lo)
+
+
 def _value_range(steps: Sequence[StepRecord]) -> tuple[float, float]:
     """One colour range for every step, so colours compare across the slider."""
     values = [s.value for s in steps if s.value.size]
