@@ -256,3 +256,13 @@ def test_hostile_planner_option_values_are_one_line_errors(tmp_path, capsys, raw
     assert code == 2
     assert "planner option" in err
     assert "Traceback" not in err
+
+
+def test_the_summary_names_the_sensor_setting(tmp_path):
+    out = tmp_path / "paper"
+    args = ["mission", "--planner", "random", "--seed", "0", "--budget", "0.5",
+            "--config", "configs/paper-setting.yaml", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sensor"] == "pyramid"
+    assert summary["arrival_shot"] is False

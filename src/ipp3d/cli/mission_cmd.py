@@ -138,7 +138,9 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
 
     summary = result.summary(planner=args.planner, scenario=scenario_label, seed=args.seed)
+    summary["sensor"] = config.sensor.model
     summary["occlusion"] = config.sensor.occlusion
+    summary["arrival_shot"] = config.arrival_shot
     summary["world"] = scenario.name
     if scenario.metric_scale is not None:
         length_m = metric_path_length(result.mission.path, scenario.metric_scale)
