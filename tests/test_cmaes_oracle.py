@@ -316,7 +316,8 @@ def test_oracle_improve_time_bounds_the_improvement_rounds(small_world: World) -
         planner.reset(mission, np.random.default_rng(1))
         planner.plan(mission)
         assert planner.tour  # the first greedy tour is always planned
-        return planner.last_rounds
+        # the first iteration of the search is that tour, every later one a round
+        return planner.last_iterations - 1
 
     # a frozen clock: the rounds end by themselves (no improvement, or improve_rounds)
     free = rounds(1.0, 0.0)

@@ -1,4 +1,4 @@
-"""The incremental GP against a dense reference computation."""
+"""The incremental GP and its simulated futures (FantasyGP) against a dense reference."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from ipp3d.belief import GPConfig, IncrementalGP, embed_actions
+from ipp3d.belief import FantasyGP, GPConfig, IncrementalGP, embed_actions, information_gain
+from ipp3d.belief.gp import matern, matern_scalar
 from ipp3d.errors import ConfigError
 
 
@@ -171,46 +172,86 @@ def test_variance_decreases_at_observed_point():
     assert 0 <= v < var[0]
 
 
-def test_copy_is_independent():
-    rng = np.random.default_rng(5)
-    cfg = GPConfig(initial_capacity=4)
-    gp = IncrementalGP(cfg)
-    x0, y0 = _actions(rng, 6), rng.random(6)
-    gp.add(x0, y0)
-    query = _actions(rng, 10)
-    mean0, var0 = gp.predict(query)
-
-    twin = gp.copy()
-    assert twin.n == gp.n
-    np.testing.assert_array_equal(twin.predict(query)[0], mean0)
-    x1, y1 = _actions(rng, 100), rng.random(100)
-    twin.add(x1, y1)  # grows past the copy's capacity
-    assert twin.n == 106
-    assert gp.n == 6
-    np.testing.assert_array_equal(gp.predict(query)[0], mean0)
-    np.testing.assert_array_equal(gp.predict(query)[1], var0)
-    assert not np.allclose(twin.predict(query)[1], var0)
-    ref_mean, ref_var = _dense(cfg, np.vstack([x0, x1]), np.concatenate([y0, y1]), query)
-    np.testing.assert_allclose(twin.predict(query)[0], ref_mean, atol=1e-7, rtol=1e-6)
-    np.testing.assert_allclose(twin.predict(query)[1], ref_var, atol=1e-8, rtol=1e-6)
-
-    # and the other way round: the original's new data does not reach the copy
-    twin_mean, twin_var = twin.predict(query)
-    x2, y2 = _actions(rng, 3), rng.random(3)
-    gp.add(x2, y2)
-    np.testing.assert_array_equal(twin.predict(query)[0], twin_mean)
-    np.testing.assert_array_equal(twin.predict(query)[1], twin_var)
-    ref_mean, ref_var = _dense(cfg, np.vstack([x0, x2]), np.concatenate([y0, y2]), query)
-    np.testing.assert_allclose(gp.predict(query)[0], ref_mean, atol=1e-7, rtol=1e-6)
-    np.testing.assert_allclose(gp.predict(query)[1], ref_var, atol=1e-8, rtol=1e-6)
+def _fantasy_world(seed: int, nu: float = 0.5) -> tuple[IncrementalGP, np.ndarray, np.ndarray]:
+    """A GP with real data, and its training actions and utilities."""
+    rng = np.random.default_rng(seed)
+    gp = IncrementalGP(GPConfig(nu=nu, initial_capacity=8))
+    x, y = _actions(rng, 15), rng.random(15)
+    gp.add(x, y)
+    return gp, x, y
 
 
-def test_copy_of_empty_gp():
+@pytest.mark.parametrize("nu", [0.5, 1.5, 2.5])
+def test_fantasy_gp_matches_the_dense_posterior_after_a_branch(nu: float) -> None:
+    gp, x, y = _fantasy_world(3, nu)
+    cfg = gp.config
+    rng = np.random.default_rng(4)
+    queries = _actions(rng, 12)
+    store = FantasyGP(gp, queries[0], capacity=8, max_depth=4)
+    ev = store.evaluate(queries, np.zeros(queries.shape[0], dtype=np.int64))
+    ref_mean, ref_var = _dense(cfg, x, y, queries)
+    np.testing.assert_allclose(ev.mean, ref_mean, atol=1e-9)
+    np.testing.assert_allclose(ev.var, ref_var, atol=1e-9)
+    # a branch of three simulated observations, each at its predicted mean
+    parent, branch = 0, [2, 5, 9]
+    for k in branch:
+        parent = store.add(parent, queries[k], store.evaluate(queries[k : k + 1], [parent]))
+    ev = store.evaluate(queries, np.full(queries.shape[0], parent))
+    fantasy_y = _dense(cfg, x, y, queries[branch])[0]
+    ref_mean, ref_var = _dense(
+        cfg, np.vstack([x, queries[branch]]), np.concatenate([y, fantasy_y]), queries
+    )
+    np.testing.assert_allclose(ev.mean, ref_mean, atol=1e-9)
+    np.testing.assert_allclose(ev.var, ref_var, atol=1e-9)
+    # a truncated store forgets the branch
+    store.truncate(1)
+    assert store.size == 1
+
+
+def test_fantasy_gp_sequences_condition_each_step_on_the_earlier_ones() -> None:
+    gp, x, y = _fantasy_world(6)
+    cfg = gp.config
+    rng = np.random.default_rng(7)
+    seqs = _actions(rng, 3 * 4).reshape(3, 4, 4)
+    store = FantasyGP(gp, seqs[0, 0], capacity=1 + 3 * 3, max_depth=3)
+    mean, var = store.along_sequences(seqs)
+    assert store.size == 1
+    for p in range(3):
+        for h in range(4):
+            earlier = seqs[p, :h]
+            fantasy_y = _dense(cfg, x, y, earlier)[0] if h else np.zeros(0)
+            ref_mean, ref_var = _dense(
+                cfg, np.vstack([x, earlier]), np.concatenate([y, fantasy_y]), seqs[p, h : h + 1]
+            )
+            assert mean[p, h] == pytest.approx(ref_mean[0], abs=1e-9)
+            assert var[p, h] == pytest.approx(ref_var[0], abs=1e-9)
+
+
+def test_fantasy_gp_without_data_and_its_limits() -> None:
     gp = IncrementalGP()
-    twin = gp.copy()
-    twin.add(np.array([[0.5, 0.5, 0.5, 0.0]]), np.array([1.0]))
-    assert gp.n == 0
-    assert twin.n == 1
+    store = FantasyGP(gp, np.zeros(4), capacity=2, max_depth=1)
+    a = np.array([[0.5, 0.5, 0.5, 0.0]])
+    ev = store.evaluate(a, [0])
+    assert ev.mean[0] == 0.0
+    assert ev.var[0] == gp.config.prior_var
+    v = store.add(0, a[0], ev)
+    with pytest.raises(IndexError, match="full"):
+        store.add(v, a[0], store.evaluate(a, [v]))
+    with pytest.raises(ValueError, match="non-finite"):
+        store.evaluate(np.full((1, 4), np.nan), [0])
+
+
+@pytest.mark.parametrize("nu", [0.5, 1.5, 2.5])
+def test_compiled_kernel_is_the_same_formula(nu: float) -> None:
+    r = np.linspace(0.0, 6.0, 61)
+    compiled = np.array([matern_scalar(float(v), nu, 1.7) for v in r])
+    np.testing.assert_allclose(compiled, matern(r, nu, 1.7), rtol=1e-14, atol=0.0)
+
+
+def test_information_gain_ignores_known_views() -> None:
+    gain = information_gain(np.array([0.5, 0.5, 0.0]), np.array([0.0, 1.0, 1.0]), 1.0, 1e-4, 0.02)
+    assert gain[0] == 0.0
+    assert gain[1] > gain[2] > 0.0
 
 
 def test_add_checks_lengths():
@@ -255,8 +296,6 @@ def test_gp_config_from_dict_types():
 
 
 def test_public_whitened_gives_the_posterior_covariance():
-    from ipp3d.belief.gp import IncrementalGP, embed_actions, matern
-
     rng = np.random.default_rng(5)
     gp = IncrementalGP()
     gp.add(rng.uniform(size=(12, 4)), rng.uniform(size=12))

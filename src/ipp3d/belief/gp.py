@@ -12,6 +12,9 @@ extends the lower Cholesky factor ``L`` of ``K + sigma_n^2 I`` by one block and 
 whitened targets ``w = L^-1 y``; prediction at ``q`` points costs one triangular solve::
 
     A = L^-1 K(X, X*),   mean = A^T w,   var = sigma^2 - sum(A**2, axis=0)
+
+Planners that simulate future observations condition on them with
+:class:`~ipp3d.belief.fantasy.FantasyGP`, which shares this kernel (:func:`matern`).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numba
 import numpy as np
 from scipy.linalg import cholesky, solve_triangular
 from scipy.spatial.distance import cdist
@@ -29,7 +33,7 @@ _NUS = (0.5, 1.5, 2.5)
 
 MAX_INITIAL_CAPACITY = 4096
 """Largest preallocation of training points. The Cholesky factor holds capacity^2
-float64 values (128 MiB at 4096, and every planner's GP copy preallocates as much),
+float64 values (128 MiB at 4096),
 while a default mission makes a few hundred observations (the initial scan, one per
 ``obs_interval`` of flight and one per step); the factor grows by doubling past the
 preallocation anyway, so a larger one only costs memory (10^9 asked for 37 GiB)."""
@@ -76,7 +80,7 @@ def embed_actions(actions: np.ndarray, yaw_scale: float) -> np.ndarray:
 
 
 def matern(r: np.ndarray, nu: float, prior_var: float) -> np.ndarray:
-    """Matérn correlation of scaled distances ``r`` times ``prior_var``."""
+    """Matérn correlation of scaled distances ``r`` times ``prior_var`` (elementwise)."""
     if nu == 0.5:
         return prior_var * np.exp(-r)
     if nu == 1.5:
@@ -84,6 +88,10 @@ def matern(r: np.ndarray, nu: float, prior_var: float) -> np.ndarray:
         return prior_var * (1.0 + s) * np.exp(-s)
     s = math.sqrt(5.0) * r
     return prior_var * (1.0 + s + s * s / 3.0) * np.exp(-s)
+
+
+matern_scalar = numba.njit(cache=True, nogil=True)(matern)
+"""The same kernel compiled for one scaled distance, for compiled loops (see fantasy)."""
 
 
 class IncrementalGP:
@@ -206,20 +214,3 @@ class IncrementalGP:
     def predict_var(self, actions: np.ndarray) -> np.ndarray:
         """Posterior variance only (what the exploration reward needs)."""
         return self.predict(actions)[1]
-
-    def copy(self) -> IncrementalGP:
-        """An independent copy (for planners that simulate future observations)."""
-        other = IncrementalGP.__new__(IncrementalGP)
-        other.config = self.config
-        n = self._n
-        cap = max(n + 64, self.config.initial_capacity)
-        other._x = np.empty((cap, 5))
-        other._x[:n] = self._x[:n]
-        other._y = np.empty(cap)
-        other._y[:n] = self._y[:n]
-        other._chol = np.zeros((cap, cap))
-        other._chol[:n, :n] = self._chol[:n, :n]
-        other._w = np.empty(cap)
-        other._w[:n] = self._w[:n]
-        other._n = n
-        return other

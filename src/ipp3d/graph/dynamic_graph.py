@@ -8,9 +8,9 @@ carries every yaw in ``yaws``: node ``i`` is position ``i // |D|`` with yaw ``i 
 so the node set has a fixed size ``L = (K + 1) |D|``; positions not found within
 ``max_sample_tries`` samples are padding (``valid`` false).
 
-Edges are implicit and complete: ``cost(a_i, a_j) = |p_i - p_j| + C_s [yaw_i != yaw_j]``.
-An action is legal when it is valid, affordable with the remaining budget and not the
-robot's current pose.
+Edges are implicit and complete: ``cost(a_i, a_j) = |p_i - p_j| + C_s [yaw_i != yaw_j]``
+(:mod:`ipp3d.graph.costs`). An action is legal when it is valid, affordable with the
+remaining budget and not the robot's current pose.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ipp3d.config import Config, require
-from ipp3d.graph.reachability import reachable_batch
-from ipp3d.world.pose import Pose, same_yaw
-from ipp3d.world.traversal import traversal_buffer
-from ipp3d.world.voxels import FREE, UNKNOWN
+from ipp3d.graph.costs import action_cost as action_cost
+from ipp3d.graph.costs import action_costs
+from ipp3d.graph.sampling import AnnulusSampler
+from ipp3d.world.pose import Pose, same_yaw, yaw_changed
 
 DEFAULT_YAWS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
 """The yaw set D of the paper."""
@@ -115,16 +115,7 @@ class DynamicGraph(NamedTuple):
 
     def edge_costs(self, yaw_cost: float) -> np.ndarray:
         """Full ``L x L`` edge cost matrix (padding included; mask it with ``valid``)."""
-        p = self.poses[:, :3]
-        dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-        turn = ~np.isclose(self.poses[:, None, 3], self.poses[None, :, 3], atol=1e-9)
-        return dist + yaw_cost * turn
-
-
-def action_cost(a: Pose, b: Pose, yaw_cost: float) -> float:
-    """Cost of flying straight from ``a`` to ``b``: distance plus the yaw-change cost."""
-    dist = math.dist((a.x, a.y, a.z), (b.x, b.y, b.z))
-    return dist + (0.0 if same_yaw(a.yaw, b.yaw) else yaw_cost)
+        return action_costs(self.poses[:, None, :], self.poses[None, :, :], yaw_cost)
 
 
 class GraphBuilder:
@@ -134,38 +125,21 @@ class GraphBuilder:
         self.config = config
         self.resolution = resolution
         self._yaws = np.asarray(config.yaws, dtype=np.float64)
-        self._buf = traversal_buffer(resolution)
-        self._ok = np.zeros(config.sample_batch, dtype=np.bool_)
+        self.sampler = AnnulusSampler(
+            config.radius_min,
+            config.radius_max,
+            config.margin_voxels,
+            tries=config.max_sample_tries,
+            batch=config.sample_batch,
+            resolution=resolution,
+        )
+        """The graph's position sampler (search planners simulate graphs with their own)."""
 
     def sample_positions(
         self, belief: np.ndarray, position: np.ndarray, rng: np.random.Generator
     ) -> np.ndarray:
         """Up to K reachable known-free positions in the annulus (``n x 3``)."""
-        cfg = self.config
-        res = self.resolution
-        found = np.empty((cfg.k, 3))
-        n_found = 0
-        tries = 0
-        r0, r1 = cfg.radius_min**3, cfg.radius_max**3
-        while n_found < cfg.k and tries < cfg.max_sample_tries:
-            m = min(cfg.sample_batch, cfg.max_sample_tries - tries)
-            tries += m
-            direction = rng.standard_normal((m, 3))
-            direction /= np.linalg.norm(direction, axis=1, keepdims=True) + 1e-300
-            radius = np.cbrt(r0 + rng.random(m) * (r1 - r0))
-            cand = position + direction * radius[:, None]
-            inside = np.all((cand >= 0.0) & (cand <= 1.0), axis=1)
-            cand = cand[inside]
-            idx = np.minimum((cand * res).astype(np.int64), res - 1)
-            cand = cand[belief[idx[:, 0], idx[:, 1], idx[:, 2]] == FREE]
-            if cand.shape[0] == 0:
-                continue
-            ok = self._ok[: cand.shape[0]]
-            reachable_batch(belief, position, cand, FREE, UNKNOWN, cfg.margin_voxels, self._buf, ok)
-            good = cand[ok][: cfg.k - n_found]
-            found[n_found : n_found + good.shape[0]] = good
-            n_found += good.shape[0]
-        return found[:n_found]
+        return self.sampler.sample(belief, position, self.config.k, rng)
 
     def build(
         self,
@@ -188,10 +162,7 @@ class GraphBuilder:
         block[:, :, 3] = self._yaws
         valid = np.zeros(cfg.n_nodes, dtype=np.bool_)
         valid[: n_pos * n_yaw] = True
-        dist = np.linalg.norm(poses[:, :3] - position, axis=1)
-        yaw_diff = np.abs(np.angle(np.exp(1j * (poses[:, 3] - pose.yaw))))
-        turn = yaw_diff > 1e-6
-        cost = dist + cfg.yaw_cost * turn
-        staying = (dist == 0.0) & ~turn
+        cost = action_costs(np.asarray(pose), poses, cfg.yaw_cost)
+        staying = np.all(poses[:, :3] == position, axis=1) & ~yaw_changed(pose.yaw, poses[:, 3])
         legal = valid & ~staying & (cost <= remaining_budget)
         return DynamicGraph(poses, valid, legal, cost, n_pos, n_yaw)

@@ -1,24 +1,102 @@
-"""Straight-line reachability through known-free space with a safety margin."""
+"""Batched straight-line reachability and neighbourhood checks on a voxel label grid.
+
+A segment is *clear* when :func:`~ipp3d.world.traversal.segment_clear_with_margin` passes
+it: every crossed voxel is known ``FREE`` and, with ``margin > 0``, it keeps ``margin``
+voxels from known obstacles (or, from a start already closer than that, never gets
+closer). The dynamic graph and the search planners check the belief map with the graph's
+``margin_voxels``; the oracle checks its own grid of the true world (obstacles already
+inflated) with ``margin = 0``: one test, two grids. Three batch shapes:
+:func:`reachable_from` (one origin, many ends), :func:`clear_segments` (start/end pairs)
+and :func:`clear_pairs` (every pair of a point set).
+"""
 
 from __future__ import annotations
 
 import numba
 import numpy as np
 
-from ipp3d.world.traversal import segment_clear_with_margin
+from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
+from ipp3d.world.voxels import FREE, UNKNOWN
 
 
 @numba.njit(cache=True, nogil=True)
-def reachable_batch(
+def reachable_from(
     labels: np.ndarray,
     origin: np.ndarray,
-    targets: np.ndarray,
-    free: int,
-    unknown: int,
+    ends: np.ndarray,
     margin: int,
     buf: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """``out[i]`` = whether the segment ``origin -> targets[i]`` is clear (see traversal)."""
-    for i in range(targets.shape[0]):
-        out[i] = segment_clear_with_margin(labels, origin, targets[i], free, unknown, margin, buf)
+    """``out[i]`` = the segment ``origin -> ends[i]`` is clear (``ends``: ``m x 3``)."""
+    for i in range(ends.shape[0]):
+        out[i] = segment_clear_with_margin(labels, origin, ends[i], FREE, UNKNOWN, margin, buf)
+
+
+@numba.njit(cache=True, nogil=True)
+def clear_segments(
+    labels: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    check: np.ndarray,
+    margin: int,
+    buf: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """``out[i]`` = the segment ``starts[i] -> ends[i]`` is clear, only where ``check[i]``
+    (``out`` is left alone elsewhere)."""
+    for i in range(starts.shape[0]):
+        if check[i]:
+            out[i] = segment_clear_with_margin(
+                labels, starts[i], ends[i], FREE, UNKNOWN, margin, buf
+            )
+
+
+def clear_pairs(labels: np.ndarray, points: np.ndarray, margin: int) -> np.ndarray:
+    """Symmetric ``n x n`` matrix: the segment between points ``i`` and ``j`` is clear.
+
+    Each unordered pair is checked once, from the lower index; the diagonal is true.
+    """
+    n = points.shape[0]
+    i, j = np.triu_indices(n, 1)
+    check = np.ones(i.shape[0], dtype=np.bool_)
+    ok = np.ones(i.shape[0], dtype=np.bool_)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    clear_segments(labels, pts[i], pts[j], check, margin, traversal_buffer(labels.shape[0]), ok)
+    out = np.eye(n, dtype=np.bool_)
+    out[i, j] = ok
+    out[j, i] = ok
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def unknown_near(labels: np.ndarray, i: int, j: int, k: int, margin: int) -> bool:
+    """Whether an ``UNKNOWN`` voxel lies within ``margin`` (Chebyshev) of voxel ``(i, j, k)``;
+    voxels outside the grid count as known."""
+    res = labels.shape[0]
+    for a in range(max(i - margin, 0), min(i + margin + 1, res)):
+        for b in range(max(j - margin, 0), min(j + margin + 1, res)):
+            for c in range(max(k - margin, 0), min(k + margin + 1, res)):
+                if labels[a, b, c] == UNKNOWN:
+                    return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def known_clearance(labels: np.ndarray, points: np.ndarray, margin: int) -> np.ndarray:
+    """Whether every voxel within ``margin`` (Chebyshev) of each point is known (``m x 3``).
+
+    The reachability test lets a segment end next to unknown space, which may turn out
+    to be an obstacle once the robot is there: it then sits inside the safety margin and
+    most directions are blocked. The search planners can instead stop only where the
+    whole margin neighbourhood has been seen, like next-best-view planners that keep the
+    robot's bounding box in known free space.
+    """
+    res = labels.shape[0]
+    out = np.empty(points.shape[0], dtype=np.bool_)
+    for t in range(points.shape[0]):
+        i = min(int(points[t, 0] * res), res - 1)
+        j = min(int(points[t, 1] * res), res - 1)
+        k = min(int(points[t, 2] * res), res - 1)
+        out[t] = not unknown_near(labels, i, j, k, margin)
+    return out

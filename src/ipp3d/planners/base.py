@@ -5,7 +5,8 @@ budget) and returns a :data:`Decision`: a node index of ``mission.graph`` or a f
 :class:`~ipp3d.world.Pose` to fly to in a straight line. Planners register themselves by
 name with :func:`register`; :func:`make_planner` builds one from its name and options.
 Planners that search until a compute deadline derive from :class:`AnytimePlanner`, which
-reads the time from an injectable :data:`Clock`.
+reads the time from an injectable :data:`Clock` (the search planners from its subclass
+:class:`~ipp3d.planners.search.SearchPlanner`, which owns their one anytime loop).
 """
 
 from __future__ import annotations
@@ -40,7 +41,10 @@ class SearchConfig(PlannerConfig):
     """The compute budget of an anytime search planner, per decision."""
 
     step_time: float = 0.5
-    """Seconds of search per decision; the search checks the clock every iteration."""
+    """Seconds of search per decision, on the planner's clock: the first iteration always
+    runs, every later one starts only while less than ``step_time`` has passed since the
+    decision started (its set-up counts), so a decision overruns by at most one
+    iteration."""
     max_iterations: int = 0
     """Search iterations per decision (0 = until ``step_time``). With a limit the search
     is deterministic given the planner's generator, as long as the limit is reached
@@ -80,8 +84,7 @@ class AnytimePlanner(Planner):
     ``clock`` defaults to :func:`time.perf_counter`; pass another one to the constructor,
     or assign the attribute, to control the time the search sees (a fake clock makes
     the amount of search exactly predictable). It is no config field: a clock is not
-    serialisable. Where each planner compares the clock with its budget is part of
-    that planner's documented semantics.
+    serialisable.
     """
 
     def __init__(self, config: PlannerConfig | None = None, clock: Clock | None = None) -> None:

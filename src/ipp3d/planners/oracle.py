@@ -23,10 +23,10 @@ fruit) and plans the whole mission once, on its first decision:
    shorter of 2-opt on the insertion order and nearest neighbour + 2-opt) and the freed
    budget is filled again, for ``improve_rounds`` rounds or until ``improve_time`` is spent.
 
-Compute budget: ``improve_time`` starts with the planning decision, on the planner's
-:attr:`~ipp3d.planners.base.AnytimePlanner.clock`; it is read **before every improvement
-round** (the first greedy tour is always built, and a round in progress is finished), so
-the rounds overrun ``improve_time`` by at most one round.
+Compute budget: the first decision is a search run by the search planners' anytime loop
+(:mod:`ipp3d.planners.search`) with ``improve_time`` as its step time: the views, their
+visibility and the routing are its set-up, the first greedy tour its first iteration
+(always built) and every improvement round a later one (started only while time is left).
 
 Decisions are the tour's poses, flown with :meth:`~ipp3d.mission.Mission.fly_to`
 (intermediate routing waypoints carry the next view's yaw, so the turn is paid once per
@@ -41,32 +41,27 @@ import itertools
 import math
 from typing import Literal
 
-import numba
 import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse.csgraph import shortest_path
 
 from ipp3d.config import require
 from ipp3d.errors import IllegalActionError
+from ipp3d.graph.costs import BUDGET_EPS, turn_costs
+from ipp3d.graph.reachability import clear_pairs
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import (
-    AnytimePlanner,
-    Clock,
-    Deadline,
-    Decision,
-    PlannerConfig,
-    register,
-)
+from ipp3d.planners.base import Clock, Decision, PlannerConfig, register
+from ipp3d.planners.search import SearchPlanner
 from ipp3d.sensing.models import make_sensor
 from ipp3d.world.pose import Pose, wrap_yaw
 from ipp3d.world.scenario import Crown, Scenario, Tree
-from ipp3d.world.traversal import segment_blocked
 from ipp3d.world.voxels import FREE, OCCUPIED, voxel_centre, voxel_index
 from ipp3d.world.world import World, solid_region, surface_slots
 
-_BUDGET_EPS = 1e-9
-_YAW_TOL = 1e-6
 _TINY = 1e-12
+"""Guards divisions by a zero direction component and zero-length roadmap edges."""
+_TWO_OPT_EPS = 1e-12
+"""A 2-opt move must shorten the path by more than this (float noise)."""
 _NO_PATH = -9999
 """scipy's predecessor marker for 'no path'."""
 
@@ -95,12 +90,13 @@ class OracleConfig(PlannerConfig):
     min_cost: float = 1e-3
     """Insertion costs are floored at this value when dividing gain by cost."""
     improve_rounds: int = 4
-    """Rounds of (re-order the tour, then fill the freed budget)."""
+    """Rounds of (re-order the tour, then fill the freed budget) after the first tour."""
     improve_time: float = 10.0
-    """Seconds the tour-improvement rounds of the one planning decision (the first) may
-    take, counted from its start. The views, their visibility, the routing and the first
-    greedy tour are always computed (≈ 1 s on the test worlds), so this bounds the search,
-    not the whole decision; later decisions replay the plan."""
+    """Seconds of search of the one planning decision (the first), counted from its start:
+    an improvement round starts only while less has passed. The views, their visibility,
+    the routing and the first greedy tour are always computed (≈ 1 s on the test
+    worlds), so this bounds the search, not the whole decision; later decisions replay
+    the plan."""
 
     def __post_init__(self) -> None:
         require(len(self.standoffs) >= 1, "standoffs must not be empty")
@@ -116,25 +112,11 @@ class OracleConfig(PlannerConfig):
         require(self.improve_time > 0, "improve_time must be > 0")
 
 
-@numba.njit(cache=True, nogil=True)
-def _clear_pairs(labels: np.ndarray, points: np.ndarray, free: int, out: np.ndarray) -> None:
-    """``out[i, j]`` = the segment ``points[i] -> points[j]`` crosses only ``free`` voxels."""
-    n = points.shape[0]
-    buf = np.empty((3 * labels.shape[0] + 3, 3), dtype=np.int64)
-    for i in range(n):
-        out[i, i] = True
-        for j in range(i + 1, n):
-            ok = not segment_blocked(labels, points[i], points[j], free, buf)
-            out[i, j] = ok
-            out[j, i] = ok
-
-
 @register
-class OraclePlanner(AnytimePlanner):
+class OraclePlanner(SearchPlanner):
     """Coverage tour of the true trees, planned once, flown pose by pose.
 
-    ``improve_time`` is checked before each tour-improvement round (see the module
-    docstring); ``clock`` replaces :func:`time.perf_counter` as the time source.
+    An iteration of the planning search is the first greedy tour or one improvement round.
     """
 
     name = "oracle"
@@ -150,58 +132,70 @@ class OraclePlanner(AnytimePlanner):
         """The selected view poses in flight order."""
         self._next = 0
         self._planned = False
-        self.last_rounds = 0
-        """Improvement rounds of the last plan (diagnostics)."""
+        self._search: _TourSearch | None = None
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
         self.waypoints, self.tour = [], []
         self._next = 0
         self._planned = False
+        self._search = None
 
-    def plan(self, mission: Mission) -> Decision:
-        if not self._planned:
-            self.waypoints = self.build_plan(mission)
-            self._planned = True
-            self._next = 0
-        if self._next >= len(self.waypoints):
-            # no view is reachable within the budget: take a safe graph action instead
-            legal = np.flatnonzero(mission.graph.legal)
-            if legal.shape[0] == 0:
-                raise IllegalActionError("oracle: no view reachable and no legal action")
-            return int(legal[0])
-        pose = self.waypoints[self._next]
-        self._next += 1
-        return pose
+    def budget(self) -> tuple[float, int]:
+        return self.config.improve_time, self.config.improve_rounds + 1
 
     def finished(self, mission: Mission) -> bool:
-        if mission.truncated or mission.remaining_budget <= _BUDGET_EPS:
+        if mission.truncated or mission.remaining_budget <= BUDGET_EPS:
             return True
         return self._planned and self._next >= len(self.waypoints)
 
-    # -- planning ------------------------------------------------------------------------
-    def build_plan(self, mission: Mission) -> list[Pose]:
-        """The full waypoint list from the mission's current pose (see the module doc)."""
-        deadline = self.deadline(self.config.improve_time)
+    # -- the search of the first decision ------------------------------------------------
+    def begin_decision(self, mission: Mission) -> None:
+        """On the first decision: the views, their value and the routes between them."""
+        if self._planned:
+            return
         world = mission.world
-        scenario = world.scenario
         start = mission.pose
         flight = self._flight_grid(world, start)
-        views = self._candidate_views(scenario, flight)
-        self.views = views
+        self.views = views = self._candidate_views(world.scenario, flight)
         vis, weights = self._visibility(mission, views)
         nodes = np.vstack([np.asarray(start, dtype=np.float64)[None, :], views])
-        points = np.ascontiguousarray(nodes[:, :3])
-        clear = np.zeros((len(nodes), len(nodes)), dtype=np.bool_)
-        _clear_pairs(flight, points, FREE, clear)
-        dist, pred = self._routes(points, clear)
-        yaw_cost = mission.config.graph.yaw_cost
-        turn = _yaw_differs(nodes[:, 3][:, None], nodes[:, 3][None, :])
-        cost = dist + yaw_cost * turn
-        tour = self._select(cost, vis, weights, mission.remaining_budget, deadline)
-        self.tour = [Pose.from_array(nodes[i]) for i in tour[1:]]
-        return self._expand(tour, nodes, clear, pred)
+        clear = clear_pairs(flight, nodes[:, :3], margin=0)  # the margin is in the grid
+        dist, pred = self._routes(nodes[:, :3], clear)
+        yaw = nodes[:, 3]
+        cost = dist + turn_costs(yaw[:, None], yaw[None, :], mission.config.graph.yaw_cost)
+        limit = mission.remaining_budget - BUDGET_EPS
+        self._search = _TourSearch(cost, vis, weights, limit, self.config.min_cost)
+        self._route = (nodes, clear, pred)
 
+    def iterate(self) -> bool:
+        search = self._search
+        return search is not None and search.step()
+
+    def best(self, mission: Mission) -> Decision | None:
+        """The next pose of the plan (the plan is made from the search once it ends)."""
+        if self._search is not None:
+            nodes, clear, pred = self._route
+            tour = self._search.tour
+            self.tour = [Pose.from_array(nodes[i]) for i in tour[1:]]
+            self.waypoints = self._expand(tour, nodes, clear, pred)
+            self._planned, self._next, self._search = True, 0, None
+        if self._next >= len(self.waypoints):
+            return None
+        self._next += 1
+        return self.waypoints[self._next - 1]
+
+    def node_scores(self, mission: Mission) -> np.ndarray:
+        """Off the plan every legal node is as good: the fallback takes the first."""
+        return np.where(mission.graph.legal, 0.0, -np.inf)
+
+    def fallback(self, mission: Mission) -> Decision:
+        """No view is reachable within the budget: a safe graph action instead."""
+        if not mission.graph.legal.any():
+            raise IllegalActionError("oracle: no view reachable and no legal action")
+        return super().fallback(mission)
+
+    # -- planning ------------------------------------------------------------------------
     def _flight_grid(self, world: World, start: Pose) -> np.ndarray:
         """True occupancy inflated by the safety margin (FREE / OCCUPIED labels).
 
@@ -311,71 +305,6 @@ class OraclePlanner(AnytimePlanner):
         dist = np.where(clear, euclid, dist)
         return dist, pred
 
-    def _select(
-        self,
-        cost: np.ndarray,
-        vis: sparse.csr_matrix,
-        weights: np.ndarray,
-        budget: float,
-        deadline: Deadline,
-    ) -> list[int]:
-        """Greedy coverage-per-cost insertion, alternating with TSP re-ordering."""
-        cfg = self.config
-        limit = budget - _BUDGET_EPS
-        tour = [0]
-        covered = np.zeros(weights.shape[0], dtype=np.bool_)
-        vis_bool = vis.astype(np.bool_)
-        tour = self._fill(tour, cost, vis, vis_bool, weights, covered, limit)
-        self.last_rounds = 0
-        for _ in range(cfg.improve_rounds):
-            if deadline.expired():
-                break
-            self.last_rounds += 1
-            best = _two_opt(tour, cost)
-            nearest = _two_opt(_nearest_neighbour(tour, cost), cost)
-            if _tour_cost(nearest, cost) < _tour_cost(best, cost):
-                best = nearest
-            if _tour_cost(best, cost) >= _tour_cost(tour, cost) - _BUDGET_EPS:
-                break
-            tour = self._fill(best, cost, vis, vis_bool, weights, covered, limit)
-        return tour
-
-    def _fill(
-        self,
-        tour: list[int],
-        cost: np.ndarray,
-        vis: sparse.csr_matrix,
-        vis_bool: sparse.csr_matrix,
-        weights: np.ndarray,
-        covered: np.ndarray,
-        limit: float,
-    ) -> list[int]:
-        """Insert views (cheapest position, best gain per cost) while the budget allows."""
-        in_tour = np.zeros(cost.shape[0], dtype=np.bool_)
-        in_tour[tour] = True
-        length = _tour_cost(tour, cost)
-        while True:
-            gain = np.zeros(cost.shape[0])
-            gain[1:] = vis @ (weights * ~covered)
-            t = np.asarray(tour)
-            at_end = cost[t[-1]]
-            if len(t) > 1:
-                between = cost[t[:-1]] + cost[t[1:]] - cost[t[:-1], t[1:]][:, None]
-                insert = np.vstack([between, at_end[None, :]])
-            else:
-                insert = at_end[None, :]
-            where = np.argmin(insert, axis=0)
-            extra = insert[where, np.arange(cost.shape[0])]
-            ok = ~in_tour & (gain > 0) & np.isfinite(extra) & (length + extra <= limit)
-            if not ok.any():
-                return tour
-            ratio = np.where(ok, gain / np.maximum(extra, self.config.min_cost), -np.inf)
-            v = int(np.argmax(ratio))
-            tour.insert(int(where[v]) + 1, v)
-            in_tour[v] = True
-            length += float(extra[v])
-            covered |= vis_bool[v - 1].toarray().ravel()
-
     def _expand(
         self,
         tour: list[int],
@@ -394,6 +323,75 @@ class OraclePlanner(AnytimePlanner):
                 x, y, z = (float(v) for v in nodes[k, :3])
                 poses.append(Pose(x, y, z, yaw))
         return poses
+
+
+class _TourSearch:
+    """The oracle's tour search: greedy coverage-per-cost insertion, then rounds of TSP
+    re-ordering that each fill the freed budget again (one :meth:`step` each)."""
+
+    def __init__(
+        self,
+        cost: np.ndarray,
+        vis: sparse.csr_matrix,
+        weights: np.ndarray,
+        limit: float,
+        min_cost: float,
+    ) -> None:
+        self.cost, self.vis, self.weights = cost, vis, weights
+        self._vis_bool = vis.astype(np.bool_)
+        self.limit = limit
+        """Longest tour (the remaining budget, less float noise)."""
+        self.min_cost = min_cost
+        self.covered = np.zeros(weights.shape[0], dtype=np.bool_)
+        self.tour: list[int] = [0]
+        self._started = False
+        self._done = False
+
+    def step(self) -> bool:
+        """Build the first tour, or run one improvement round; False when done."""
+        if self._done:
+            return False
+        if not self._started:
+            self._started = True
+            self.tour = self._fill(self.tour)
+            return True
+        best = _two_opt(self.tour, self.cost)
+        nearest = _two_opt(_nearest_neighbour(self.tour, self.cost), self.cost)
+        if _tour_cost(nearest, self.cost) < _tour_cost(best, self.cost):
+            best = nearest
+        if _tour_cost(best, self.cost) >= _tour_cost(self.tour, self.cost) - BUDGET_EPS:
+            self._done = True  # no shorter order: this round was the last
+        else:
+            self.tour = self._fill(best)
+        return True
+
+    def _fill(self, tour: list[int]) -> list[int]:
+        """Insert views (cheapest position, best gain per cost) while the budget allows."""
+        cost = self.cost
+        in_tour = np.zeros(cost.shape[0], dtype=np.bool_)
+        in_tour[tour] = True
+        length = _tour_cost(tour, cost)
+        while True:
+            gain = np.zeros(cost.shape[0])
+            gain[1:] = self.vis @ (self.weights * ~self.covered)
+            t = np.asarray(tour)
+            at_end = cost[t[-1]]
+            if len(t) > 1:
+                between = cost[t[:-1]] + cost[t[1:]] - cost[t[:-1], t[1:]][:, None]
+                insert = np.vstack([between, at_end[None, :]])
+            else:
+                insert = at_end[None, :]
+            where = np.argmin(insert, axis=0)
+            extra = insert[where, np.arange(cost.shape[0])]
+            ok = ~in_tour & (gain > 0) & np.isfinite(extra) & (length + extra <= self.limit)
+            if not ok.any():
+                return tour
+            ratio = np.where(ok, gain / np.maximum(extra, self.min_cost), -np.inf)
+            v = int(np.argmax(ratio))
+            tour.insert(int(where[v]) + 1, v)
+            in_tour[v] = True
+            length += float(extra[v])
+            self.covered |= self._vis_bool[v - 1].toarray().ravel()
 
 
 def _solid_shape(solid: Tree | Crown):
@@ -415,11 +413,6 @@ def _solid_shape(solid: Tree | Crown):
         return min(along_x, along_y)
 
     return 0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0, float(hi[2]), square
-
-
-def _yaw_differs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Elementwise: the two yaws are different directions."""
-    return np.abs(np.angle(np.exp(1j * (a - b)))) > _YAW_TOL
 
 
 def _tour_cost(tour: list[int], cost: np.ndarray) -> float:
@@ -453,7 +446,7 @@ def _two_opt(tour: list[int], cost: np.ndarray) -> list[int]:
                 d = t[j + 1] if j + 1 < n else None
                 before = cost[a, b] + (cost[c, d] if d is not None else 0.0)
                 after = cost[a, c] + (cost[b, d] if d is not None else 0.0)
-                if after < before - 1e-12:
+                if after < before - _TWO_OPT_EPS:
                     t[i : j + 1] = t[i : j + 1][::-1]
                     improved = True
     return t

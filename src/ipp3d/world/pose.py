@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, overload
 
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
+YAW_TOL = 1e-6
+"""Two yaws closer than this (radians, circularly) are the same heading: a smaller
+difference is float noise, never a turn that costs ``graph.yaw_cost``."""
 
 
 class Pose(NamedTuple):
@@ -38,7 +41,29 @@ def wrap_yaw(yaw: float) -> float:
     return 0.0 if abs(w - TWO_PI) < 1e-12 else w
 
 
-def same_yaw(a: float, b: float, tol: float = 1e-6) -> bool:
-    """Whether two yaws are the same direction (circularly)."""
-    d = abs(wrap_yaw(a) - wrap_yaw(b))
-    return min(d, TWO_PI - d) <= tol
+def yaw_gap(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:
+    """Circular distance between yaws, in ``[0, pi]`` (elementwise, broadcasting)."""
+    d = np.remainder(np.subtract(a, b), TWO_PI)
+    return np.minimum(d, TWO_PI - d)
+
+
+@overload
+def yaw_changed(a: float, b: float) -> bool: ...
+@overload
+def yaw_changed(a: np.ndarray, b: np.ndarray | float) -> np.ndarray: ...
+@overload
+def yaw_changed(a: float, b: np.ndarray) -> np.ndarray: ...
+def yaw_changed(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray | bool:
+    """Whether going from yaw ``a`` to yaw ``b`` is a turn (more than ``YAW_TOL`` apart).
+
+    The one definition of a turn (graph costs, the mission's accounting, every planner):
+    a ``bool`` for two scalars, an elementwise boolean array otherwise, both from the
+    same arithmetic so a scalar and a batched check never disagree.
+    """
+    changed = yaw_gap(a, b) > YAW_TOL
+    return bool(changed) if np.ndim(changed) == 0 else changed
+
+
+def same_yaw(a: float, b: float) -> bool:
+    """Whether two yaws are the same direction (circularly): not :func:`yaw_changed`."""
+    return not yaw_changed(a, b)

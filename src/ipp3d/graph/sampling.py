@@ -1,0 +1,156 @@
+"""Sampling candidate positions in known free space.
+
+:class:`AnnulusSampler` draws the dynamic graph's positions (SPEC §5), and the positions
+of the graphs a search planner simulates: uniform by volume in the annulus
+``radius_min <= |p - o| <= radius_max`` around the robot's position ``o``, kept when the
+point lies inside the workspace in a known-free voxel and the straight segment from ``o``
+is clear (:mod:`ipp3d.graph.reachability`). :class:`FreeBoxSampler` draws uniform
+known-free positions in an axis-aligned box (the RIG-tree's samples).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ipp3d.graph.reachability import unknown_near
+from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
+from ipp3d.world.voxels import FREE, UNKNOWN
+
+_TINY = 1e-300
+"""Guards the normalisation of a (practically never) zero sampled direction."""
+
+
+@numba.njit(cache=True, nogil=True)
+def _keep_reachable(
+    labels: np.ndarray,
+    origin: np.ndarray,
+    candidates: np.ndarray,
+    margin: int,
+    known: bool,
+    buf: np.ndarray,
+    out: np.ndarray,
+    n_found: int,
+) -> int:
+    """Append the acceptable ``candidates`` to ``out[n_found:]`` in order, until ``out`` is
+    full; returns the new count. With ``known`` a candidate also needs a known ``margin``
+    neighbourhood (see :func:`~ipp3d.graph.reachability.known_clearance`)."""
+    res = labels.shape[0]
+    for t in range(candidates.shape[0]):
+        if n_found == out.shape[0]:
+            break
+        p = candidates[t]
+        if not (0.0 <= p[0] <= 1.0 and 0.0 <= p[1] <= 1.0 and 0.0 <= p[2] <= 1.0):
+            continue
+        i = min(int(p[0] * res), res - 1)
+        j = min(int(p[1] * res), res - 1)
+        k = min(int(p[2] * res), res - 1)
+        if labels[i, j, k] != FREE:
+            continue
+        if known and unknown_near(labels, i, j, k, margin):
+            continue
+        if not segment_clear_with_margin(labels, origin, p, FREE, UNKNOWN, margin, buf):
+            continue
+        out[n_found] = p
+        n_found += 1
+    return n_found
+
+
+class AnnulusSampler:
+    """Reachable known-free positions around a point, uniform by volume in an annulus.
+
+    Samples are drawn ``batch`` at a time (``batch x 3`` standard normals for the
+    directions, then ``batch`` uniforms for the radii) until ``k`` are accepted or
+    ``tries`` samples were drawn; accepted samples keep their drawing order.
+    """
+
+    def __init__(
+        self,
+        radius_min: float,
+        radius_max: float,
+        margin: int,
+        tries: int,
+        batch: int,
+        resolution: int,
+        known_clearance: bool = False,
+    ) -> None:
+        self._r0, self._r1 = radius_min**3, radius_max**3
+        self.margin = margin
+        self.tries = tries
+        self.batch = batch
+        self.known_clearance = known_clearance
+        """Also require a known ``margin`` neighbourhood around every sample."""
+        self._buf = traversal_buffer(resolution)
+
+    def sample(
+        self, labels: np.ndarray, origin: np.ndarray, k: int, rng: np.random.Generator
+    ) -> np.ndarray:
+        """Up to ``k`` accepted positions around ``origin`` (``n x 3``, ``n <= k``)."""
+        found = np.empty((k, 3))
+        n_found = tries = 0
+        while n_found < k and tries < self.tries:
+            m = min(self.batch, self.tries - tries)
+            tries += m
+            direction = rng.standard_normal((m, 3))
+            direction /= np.linalg.norm(direction, axis=1, keepdims=True) + _TINY
+            radius = np.cbrt(self._r0 + rng.random(m) * (self._r1 - self._r0))
+            candidates = origin + direction * radius[:, None]
+            n_found = _keep_reachable(
+                labels,
+                origin,
+                candidates,
+                self.margin,
+                self.known_clearance,
+                self._buf,
+                found,
+                n_found,
+            )
+        return found[:n_found]
+
+
+class FreeBoxSampler:
+    """Uniform samples over the known-free voxels of an axis-aligned box (batched)."""
+
+    def __init__(
+        self,
+        labels: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        rng: np.random.Generator,
+        batch: int,
+        max_batches: int,
+    ) -> None:
+        self._labels = labels
+        self._res = labels.shape[0]
+        self._lo, self._span = lo, hi - lo
+        self._rng = rng
+        self._batch = batch
+        self._max_batches = max_batches
+        self._pool = np.empty((0, 3))
+        self._next = 0
+        self.exhausted = False
+        """Repeated batches found no known-free position: the sampler gives up."""
+
+    def draw(self) -> np.ndarray | None:
+        """One known-free position, or None when repeated batches found none."""
+        if self._next >= self._pool.shape[0]:
+            self._refill()
+            if self._next >= self._pool.shape[0]:
+                return None
+        p = self._pool[self._next]
+        self._next += 1
+        return p
+
+    def _refill(self) -> None:
+        if self.exhausted:
+            return
+        res = self._res
+        for _ in range(self._max_batches):
+            cand = self._lo + self._rng.random((self._batch, 3)) * self._span
+            idx = np.minimum((cand * res).astype(np.int64), res - 1)
+            keep = self._labels[idx[:, 0], idx[:, 1], idx[:, 2]] == FREE
+            if keep.any():
+                self._pool = cand[keep]
+                self._next = 0
+                return
+        self.exhausted = True
