@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ipp3d.belief import FantasyGP
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
@@ -29,9 +30,9 @@ GENERATION_S = 0.25
 """Fake seconds each objective evaluation takes (the start sequences' and each generation's;
 powers of two: the sums are exact)."""
 FAKE_STEP_TIME = 0.875
-"""With ``GENERATION_S``: generations 1 and 2 start (at 0.25 and 0.5); the third does not,
-as it would end at 1.0 although 0.125 is left when it would start."""
-FAKE_GENERATIONS = 2
+"""With ``GENERATION_S``: the start sequences are scored by 0.25, generation 1 always runs,
+generations 2 and 3 start at 0.5 and 0.75 (time left), a fourth would start at 1.0."""
+FAKE_GENERATIONS = 3
 ORACLE_ROUNDS_BUDGET = 3.0
 """A budget whose tour improves in its first round (so rounds can be cut short)."""
 
@@ -146,7 +147,7 @@ def test_cmaes_is_deterministic(small_world: World) -> None:
     assert [tuple(p) for p in c.mission.path] != [tuple(p) for p in a.mission.path]
 
 
-def test_cmaes_step_time_predicts_the_next_generation(small_world: World) -> None:
+def test_cmaes_step_time_is_checked_before_each_later_generation(small_world: World) -> None:
     mission = Mission(small_world, MissionConfig(budget=0.8), seed=3)
     timed = make_planner("cmaes", {"step_time": FAKE_STEP_TIME, "max_iterations": 0})
     limited = make_planner("cmaes", {"step_time": 30.0, "max_iterations": FAKE_GENERATIONS})
@@ -158,7 +159,7 @@ def test_cmaes_step_time_predicts_the_next_generation(small_world: World) -> Non
     decisions = 0
     while not timed.finished(mission) and decisions < 4:
         decision = timed.plan(mission)
-        assert timed.last_generations == FAKE_GENERATIONS
+        assert timed.last_iterations == FAKE_GENERATIONS
         # the clock decides only how far the search goes: the same search as a limit
         assert limited.plan(mission) == decision
         if isinstance(decision, Pose):
@@ -169,7 +170,7 @@ def test_cmaes_step_time_predicts_the_next_generation(small_world: World) -> Non
     assert decisions > 1
 
 
-def test_cmaes_without_time_for_a_generation_still_decides(small_world: World) -> None:
+def test_cmaes_without_time_left_still_runs_one_generation(small_world: World) -> None:
     mission = Mission(small_world, MissionConfig(budget=BUDGET), seed=1)
     planner = make_planner("cmaes", {"step_time": FAKE_STEP_TIME})
     assert isinstance(planner, CmaesPlanner)
@@ -177,7 +178,7 @@ def test_cmaes_without_time_for_a_generation_still_decides(small_world: World) -
     _time_objective(planner, 2 * FAKE_STEP_TIME)
     planner.reset(mission, np.random.default_rng(1))
     decision = planner.plan(mission)
-    assert planner.last_generations == 0
+    assert planner.last_iterations == 1
     if isinstance(decision, Pose):
         mission.fly_to(decision)
         assert mission.collisions == 0
@@ -229,9 +230,10 @@ def test_cmaes_fantasy_discounts_repeated_waypoints(small_world: World) -> None:
     assert isinstance(planner, CmaesPlanner)
     a = np.array([0.3, 0.3, 0.3, 0.0])
     mean, var = mission.gp.predict(a[None, :])
-    single = planner.sequence_utility(mission.gp, a[None, None, :])[0]
+    fantasy = FantasyGP(mission.gp, mission.pose, capacity=2, max_depth=1)
+    single = planner.sequence_utility(fantasy, a[None, None, :])[0]
     assert single == pytest.approx(mean[0] + np.sqrt(var[0]))
-    twice = planner.sequence_utility(mission.gp, np.stack([a, a])[None])[0]
+    twice = planner.sequence_utility(fantasy, np.stack([a, a])[None])[0]
     # the second visit is worth its mean only: its variance was explained by the first
     assert twice == pytest.approx(2 * mean[0] + np.sqrt(var[0]), abs=2e-2)
     assert twice < 2 * single

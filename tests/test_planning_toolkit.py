@@ -30,7 +30,7 @@ from ipp3d.world.traversal import segment_blocked, segment_clear_with_margin, tr
 from ipp3d.world.voxels import FREE, OCCUPIED, UNKNOWN
 
 RES = 20
-SEARCH_PLANNERS = ("rig-tree", "mcts")
+SEARCH_PLANNERS = ("rig-tree", "mcts", "cmaes")
 angles = st.floats(-4 * math.pi, 4 * math.pi, allow_nan=False)
 
 

@@ -11,33 +11,26 @@ that would be flown (and yaw changes cost ``graph.yaw_cost``).
 
 Objective (maximised): the GP-UCB utility gathered at the waypoints per unit cost::
 
-    J = sum_j (m(a_j) + beta * sqrt(v_j)) / max(sum_j cost_j, min_cost)
+    J = sum_j (m(a_j) + ucb_beta * sqrt(v_j)) / max(sum_j cost_j, min_cost)
 
 where ``v_j`` is the posterior variance at ``a_j`` after fantasised observations at
-``a_1 .. a_{j-1}`` (the sequential Cholesky of the joint posterior covariance), so a
-later waypoint next to an earlier one is not counted twice. A sequence is infeasible
-when a waypoint leaves the unit cube, a hop neither moves nor turns, a segment is not
-known-free with ``graph.margin_voxels`` of clearance in the belief map (the first hop
-out of a voxel that is itself within the margin of a known obstacle needs known-free
-voxels only: collision-free still, and the way out of a pocket the graph cannot
-leave), or its cost exceeds the remaining budget. Infeasible sequences score
+``a_1 .. a_{j-1}`` (:meth:`~ipp3d.belief.fantasy.FantasyGP.along_sequences`), so a later
+waypoint next to an earlier one is not counted twice. A sequence is infeasible when a
+waypoint leaves the unit cube, a hop neither moves nor turns, a segment fails the
+dynamic graph's reachability test in the belief map (:mod:`ipp3d.graph.reachability`),
+or its cost exceeds the remaining budget. Infeasible sequences score
 ``infeasible_penalty`` plus the number of violations (so the search is pushed towards
-feasibility). The horizon shrinks near the
-end of the budget to what can still be afforded.
+feasibility). The horizon shrinks near the end of the budget to what can still be
+afforded.
 
 Only the first waypoint is executed (returned as a :class:`~ipp3d.world.Pose`); it is
 re-checked before it is returned. If no feasible sequence was found, the planner falls
 back to the best legal node of ``mission.graph`` by one-step UCB per cost (the
-``greedy`` score) and returns its index. The search stops after ``max_iterations``
-generations (0 = no limit) or when the next generation is **predicted** to overrun
-``step_time``: with the planner's :attr:`~ipp3d.planners.base.AnytimePlanner.clock` read
-before each generation, one starts only while the time since the decision started (the
-scoring of the start sequences counts) plus the duration of the previous generation is at
-most ``step_time`` (the first generation only needs time left). A decision may thus run
-no generation (the best start sequence is then the result); with a generation limit and
-ample time it is deterministic for a fixed seed. All sampling comes from the planner's
-generator (``cma`` gets it as its ``randn``; the global NumPy RNG is never touched) and
-``cma`` writes no files.
+``greedy`` score) and returns its index. Compute budget: an iteration is one CMA-ES
+generation, run by the search planners' anytime loop (:mod:`ipp3d.planners.search`: the
+first always runs, the clock is read before every later one; scoring the start sequences
+is set-up). All sampling comes from the decision's random stream (``cma`` gets it as its
+``randn``; the global NumPy RNG is never touched) and ``cma`` writes no files.
 """
 
 from __future__ import annotations
@@ -45,26 +38,26 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from contextlib import AbstractContextManager, nullcontext
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from typing import Any
 
 import numpy as np
 
-from ipp3d.belief.gp import IncrementalGP, embed_actions, matern
+from ipp3d.belief.fantasy import FantasyGP
 from ipp3d.config import require
 from ipp3d.errors import ConfigError
+from ipp3d.graph.costs import BUDGET_EPS, per_cost, turn_costs
+from ipp3d.graph.reachability import clear_segments
 from ipp3d.mission.mission import Mission
-from ipp3d.planners.base import AnytimePlanner, Clock, Decision, SearchConfig, register
-from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
-from ipp3d.world.pose import Pose
-from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
-from ipp3d.world.voxels import FREE, UNKNOWN
+from ipp3d.planners.base import Clock, Decision, SearchConfig, register
+from ipp3d.planners.search import SearchPlanner
+from ipp3d.world.pose import Pose, yaw_changed, yaw_gap
 
 _DIMS_PER_HOP = 4
 """Decision variables per waypoint: offset x, y, z and yaw."""
 _TINY = 1e-12
-_JITTER = 1e-10
-"""Added to the fantasy covariance diagonal for a stable Cholesky."""
+"""Guards the normalisation of a zero hop offset."""
 _UNLIMITED_GENERATIONS = 10**9
 """``maxiter`` handed to cma; the planner stops the loop itself."""
 _QUARTER_TURN = 0.5 * math.pi
@@ -79,12 +72,13 @@ class CmaesConfig(SearchConfig):
     iteration is one CMA-ES generation."""
 
     step_time: float = 1.0
-    """Compute budget per decision in seconds; a generation starts only if the previous
-    one's duration still fits in it."""
+    """Seconds of search per decision, as for every search planner (the first generation
+    always runs, later ones start only while time is left); twice the other search
+    planners' default, as a generation scores a whole population."""
     horizon: int = 2
     """Waypoints per optimised sequence (only the first is executed). Two scored best on
     the benchmark worlds; longer sequences dilute the per-cost objective."""
-    beta: float = 1.0
+    ucb_beta: float = 1.0
     """Weight of the posterior standard deviation in the UCB utility."""
     popsize: int = 0
     """Population per generation (0 = cma's default ``4 + floor(3 ln(4 * horizon))``)."""
@@ -104,7 +98,7 @@ class CmaesConfig(SearchConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         require(self.horizon >= 1, "horizon must be >= 1")
-        require(self.beta >= 0, "beta must be >= 0")
+        require(self.ucb_beta >= 0, "ucb_beta must be >= 0")
         require(self.popsize == 0 or self.popsize >= 2, "popsize must be 0 or >= 2")
         require(self.sigma0 > 0, "sigma0 must be > 0")
         require(self.position_std > 0, "position_std must be > 0")
@@ -112,6 +106,10 @@ class CmaesConfig(SearchConfig):
         require(self.min_cost > 0, "min_cost must be > 0")
         require(self.infeasible_penalty > 0, "infeasible_penalty must be > 0")
         require(self.graph_starts >= 0, "graph_starts must be >= 0")
+
+    def population(self, horizon: int) -> int:
+        """Sequences per generation at ``horizon`` hops (``popsize``, or cma's default)."""
+        return self.popsize or 4 + int(3 * math.log(_DIMS_PER_HOP * horizon))
 
 
 class Sequences:
@@ -132,10 +130,9 @@ class Sequences:
         previous = np.concatenate(
             [np.full((x.shape[0], 1), mission.pose.yaw), self.yaws[:, :-1]], axis=1
         )
-        turn = np.abs(np.angle(np.exp(1j * (self.yaws - previous)))) > _TINY
-        self.cost = self.length + graph.yaw_cost * turn
+        self.cost = self.length + turn_costs(previous, self.yaws, graph.yaw_cost)
         self.total_cost = self.cost.sum(axis=1)
-        self.stays = (self.length == 0.0) & ~turn
+        self.stays = (self.length == 0.0) & ~yaw_changed(previous, self.yaws)
         """``P x H``: the hop neither moves nor turns (not an action)."""
 
     @property
@@ -145,13 +142,8 @@ class Sequences:
 
 
 @register
-class CmaesPlanner(AnytimePlanner):
-    """Receding-horizon CMA-ES on GP-UCB per cost (see the module docstring).
-
-    ``step_time`` is checked before each generation against the time spent plus the
-    previous generation's duration; ``clock`` replaces :func:`time.perf_counter` as the
-    time source.
-    """
+class CmaesPlanner(SearchPlanner):
+    """Receding-horizon CMA-ES on GP-UCB per cost (see the module docstring)."""
 
     name = "cmaes"
     config_class = CmaesConfig
@@ -166,143 +158,119 @@ class CmaesPlanner(AnytimePlanner):
                 "the cmaes planner needs the 'cma' package (pip install cma)"
             ) from None
         self._cma = cma
-        self._fallback = GreedyPlanner(
-            GreedyConfig(beta=self.config.beta, min_cost=self.config.min_cost)
-        )
         self._warm: np.ndarray | None = None
         self._warm_target: Pose | None = None
-        self._buf: np.ndarray | None = None
-        self.last_generations = 0
-        """CMA-ES generations run by the last decision."""
-        self.last_fallback = False
-        """Whether the last decision fell back to the graph."""
         self._threads = _blas_controller()
-
-    def _blas_threads(self) -> AbstractContextManager[Any]:
-        """Single-threaded BLAS while searching (see :func:`_blas_controller`)."""
-        if self._threads is None:
-            return nullcontext()
-        return self._threads.limit(limits=1, user_api="blas")
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
         self._warm, self._warm_target = None, None
-        self._buf = traversal_buffer(mission.world.resolution)
 
-    # -- deciding ------------------------------------------------------------------------
     def plan(self, mission: Mission) -> Decision:
-        with self._blas_threads():
-            return self._plan(mission)
+        threads = self._threads
+        one_thread = nullcontext() if threads is None else threads.limit(limits=1, user_api="blas")
+        with one_thread:  # single-threaded BLAS while searching (see _blas_controller)
+            return super().plan(mission)
 
-    def _plan(self, mission: Mission) -> Decision:
+    # -- the search ----------------------------------------------------------------------
+    def begin_decision(self, mission: Mission) -> None:
         cfg = self.config
-        deadline = self.deadline(cfg.step_time)
-        if self._buf is None or self._buf.shape[0] < 3 * mission.world.resolution + 3:
-            self._buf = traversal_buffer(mission.world.resolution)
-        horizon = self._horizon(mission)
-        yaws = np.asarray(mission.config.graph.yaws, dtype=np.float64)
+        self._mission = mission
+        self._horizon = horizon = self._horizon_for(mission)
+        self._yaws = np.asarray(mission.config.graph.yaws, dtype=np.float64)
         starts = self._starts(mission, horizon)
-        f_starts = self.objective(mission, starts, yaws)
+        population = max(cfg.population(horizon), starts.shape[0])
+        self._fantasy = FantasyGP(
+            mission.gp, mission.pose, 1 + population * (horizon - 1), max(horizon - 1, 1)
+        )
+        f_starts = self.objective(mission, starts, self._yaws)
         k0 = int(np.argmin(f_starts))
-        x0 = starts[k0]
-        best_x, best_f = x0.copy(), float(f_starts[k0])
-        stds = [cfg.position_std] * 3 + [cfg.yaw_std]
+        self._best_x, self._best_f = starts[k0].copy(), float(f_starts[k0])
         opts: dict[str, Any] = {
             "randn": self._randn,
             "seed": math.nan,
             "verbose": -9,
             "verb_log": 0,
             "verb_disp": 0,
-            "CMA_stds": stds * horizon,
+            "CMA_stds": ([cfg.position_std] * 3 + [cfg.yaw_std]) * horizon,
             "maxiter": _UNLIMITED_GENERATIONS,
+            "popsize": cfg.population(horizon),
         }
-        if cfg.popsize:
-            opts["popsize"] = cfg.popsize
-        generations = 0
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # cma warns on flat fitness and such
-            es = self._cma.CMAEvolutionStrategy(x0, cfg.sigma0, opts)
-            generation_s = 0.0
-            while not es.stop():
-                if cfg.max_iterations and generations >= cfg.max_iterations:
-                    break
-                if deadline.elapsed() + generation_s > deadline.seconds:
-                    break
-                t_gen = self.clock()
-                population = np.asarray(es.ask())
-                f = self.objective(mission, population, yaws)
-                es.tell(list(population), f.tolist())
-                k = int(np.argmin(f))
-                if f[k] < best_f:
-                    best_x, best_f = population[k].copy(), float(f[k])
-                generations += 1
-                generation_s = self.clock() - t_gen
-        self.last_generations = generations
-        self.last_fallback = False
-        if best_f < cfg.infeasible_penalty:
-            seq = Sequences(best_x[None, :], mission, yaws)
+        with _quiet():
+            self._es = self._cma.CMAEvolutionStrategy(starts[k0], cfg.sigma0, opts)
+
+    def iterate(self) -> bool:
+        """One CMA-ES generation; False once cma's own stopping criteria hold."""
+        es = self._es
+        with _quiet():
+            if es.stop():
+                return False
+            population = np.asarray(es.ask())
+            f = self.objective(self._mission, population, self._yaws)
+            es.tell(list(population), f.tolist())
+        k = int(np.argmin(f))
+        if f[k] < self._best_f:
+            self._best_x, self._best_f = population[k].copy(), float(f[k])
+        return True
+
+    def best(self, mission: Mission) -> Decision | None:
+        """The best sequence's first waypoint, when it is feasible (re-checked)."""
+        if self._best_f < self.config.infeasible_penalty:
+            seq = Sequences(self._best_x[None, :], mission, self._yaws)
             x, y, z = (float(v) for v in seq.positions[0, 0])
             first = Pose(x, y, z, float(seq.yaws[0, 0]))
             if self._first_is_feasible(mission, first, float(seq.cost[0, 0])):
-                self._warm = best_x.reshape(horizon, _DIMS_PER_HOP)
+                self._warm = self._best_x.reshape(self._horizon, _DIMS_PER_HOP)
                 self._warm_target = first
                 return first
-        self.last_fallback = True
         self._warm, self._warm_target = None, None
-        return int(np.argmax(self._fallback.scores(mission)))
+        return None
+
+    def node_scores(self, mission: Mission) -> np.ndarray:
+        """The ``greedy`` score: UCB per unit cost of every node."""
+        g, cfg = mission.graph, self.config
+        ucb = mission.graph_mean + cfg.ucb_beta * np.sqrt(mission.graph_var)
+        return per_cost(ucb, g.cost, g.legal, cfg.min_cost)
 
     def objective(self, mission: Mission, x: np.ndarray, yaws: np.ndarray) -> np.ndarray:
         """Objective to minimise for a population ``x`` (``P x 4H``): ``-J`` or a penalty."""
         cfg = self.config
         seq = Sequences(x, mission, yaws)
         n_pop, horizon = seq.length.shape
-        outside = np.any((seq.positions < 0.0) | (seq.positions > 1.0), axis=-1)
-        blocked = np.zeros_like(outside)
-        belief = mission.belief.labels
+        ends = seq.positions
+        outside = np.any((ends < 0.0) | (ends > 1.0), axis=-1)
+        starts = np.concatenate(
+            [np.broadcast_to(mission.pose.position, (n_pop, 1, 3)), ends[:, :-1]], axis=1
+        )
+        check = ~outside & ~np.concatenate(
+            [np.zeros((n_pop, 1), np.bool_), outside[:, :-1]], axis=1
+        )
+        clear = np.zeros(n_pop * horizon, dtype=np.bool_)
         margin = mission.config.graph.margin_voxels
-        first_margin = self._first_margin(mission)
-        buf = self._buf if self._buf is not None else traversal_buffer(belief.shape[0])
-        start = mission.pose.position
-        for p in range(n_pop):
-            prev = start
-            for h in range(horizon):
-                here = seq.positions[p, h]
-                if outside[p, h] or not segment_clear_with_margin(
-                    belief, prev, here, FREE, UNKNOWN, margin if h else first_margin, buf
-                ):
-                    blocked[p, h:] = True
-                    break
-                prev = here
-        over = seq.total_cost > mission.remaining_budget + _TINY
+        clear_segments(
+            mission.belief.labels,
+            starts.reshape(-1, 3),
+            np.ascontiguousarray(ends).reshape(-1, 3),
+            check.ravel(),
+            margin,
+            self.buf,
+            clear,
+        )
+        # a hop after a blocked one is blocked too
+        blocked = np.logical_or.accumulate(outside | ~clear.reshape(n_pop, horizon), axis=1)
+        over = seq.total_cost > mission.remaining_budget - BUDGET_EPS
         violations = outside.sum(axis=1) + blocked.sum(axis=1) + seq.stays.sum(axis=1) + over
-        utility = self.sequence_utility(mission.gp, seq.actions)
+        utility = self.sequence_utility(self._fantasy, seq.actions)
         score = utility / np.maximum(seq.total_cost, cfg.min_cost)
         return np.where(violations > 0, cfg.infeasible_penalty + violations, -score)
 
-    # -- helpers -------------------------------------------------------------------------
-    def sequence_utility(self, gp: IncrementalGP, actions: np.ndarray) -> np.ndarray:
+    def sequence_utility(self, fantasy: FantasyGP, actions: np.ndarray) -> np.ndarray:
         """Sum over each sequence of UCB with sequentially fantasised variance (``P``)."""
-        n_pop, horizon, _ = actions.shape
-        flat = actions.reshape(-1, 4)
-        mean, _ = gp.predict(flat)
-        gcfg = gp.config
-        emb = embed_actions(flat, gcfg.yaw_scale).reshape(n_pop, horizon, -1)
-        gaps = np.linalg.norm(emb[:, :, None, :] - emb[:, None, :, :], axis=-1)
-        cov = matern(gaps / gcfg.length_scale, gcfg.nu, gcfg.prior_var)
-        if gp.n:
-            # the GP's whitened cross-covariance L^-1 K(X, A): posterior cov = K - W^T W
-            w = gp.whitened(flat).reshape(gp.n, n_pop, horizon)
-            cov = cov - np.einsum("npi,npj->pij", w, w)
-        noisy = cov + (gcfg.noise_var + _JITTER) * np.eye(horizon)
-        try:
-            chol = np.linalg.cholesky(noisy)
-            var = np.einsum("pii->pi", chol) ** 2 - gcfg.noise_var
-        except np.linalg.LinAlgError:  # numerically indefinite: no fantasy discount
-            var = np.einsum("pii->pi", cov)
-        ucb = mean.reshape(n_pop, horizon) + self.config.beta * np.sqrt(np.maximum(var, 0.0))
-        return ucb.sum(axis=1)
+        mean, var = fantasy.along_sequences(actions)
+        return (mean + self.config.ucb_beta * np.sqrt(var)).sum(axis=1)
 
-    def _horizon(self, mission: Mission) -> int:
+    # -- helpers -------------------------------------------------------------------------
+    def _horizon_for(self, mission: Mission) -> int:
         """The configured horizon, shortened to the hops the remaining budget allows."""
         shortest = mission.config.graph.radius_min
         if shortest <= 0:
@@ -330,7 +298,7 @@ class CmaesPlanner(AnytimePlanner):
                 hops = np.vstack([hops, np.repeat(hops[-1:], horizon - hops.shape[0], axis=0)])
             starts.append(hops.reshape(-1))
         graph = mission.graph
-        scores = self._fallback.scores(mission)
+        scores = self.node_scores(mission)
         order = np.argsort(-scores, kind="stable")
         for node in order[: self.config.graph_starts]:
             if not np.isfinite(scores[node]):
@@ -343,7 +311,7 @@ class CmaesPlanner(AnytimePlanner):
                 offset, yaw = -offset, yaw + _QUARTER_TURN
             starts.append(np.concatenate(hops))
         if not starts:
-            direction = self.rng.standard_normal(3)
+            direction = self.decision_rng.standard_normal(3)
             mid = 0.5 * (mission.config.graph.radius_min + mission.config.graph.radius_max)
             hop = np.concatenate(
                 [mid * direction / max(np.linalg.norm(direction), _TINY), [mission.pose.yaw]]
@@ -351,50 +319,43 @@ class CmaesPlanner(AnytimePlanner):
             starts.append(np.tile(hop, horizon))
         return np.array(starts, dtype=np.float64)
 
-    def _first_margin(self, mission: Mission) -> int:
-        """Clearance for the first hop: ``graph.margin_voxels``, or 0 when pinned.
-
-        After arriving, the robot may see an obstacle right next to it; then no segment
-        from its voxel keeps the margin and the graph offers only turns in place. The
-        first hop then needs known-free voxels only (still collision-free) to get out.
-        """
-        margin = mission.config.graph.margin_voxels
-        p = mission.pose.position
-        buf = self._buf if self._buf is not None else traversal_buffer(mission.world.resolution)
-        pinned = not segment_clear_with_margin(
-            mission.belief.labels, p, p, FREE, UNKNOWN, margin, buf
-        )
-        return 0 if pinned else margin
-
     def _first_is_feasible(self, mission: Mission, pose: Pose, cost: float) -> bool:
-        """The first waypoint is inside, known-free with margin and affordable."""
+        """The first waypoint is inside, reachable in the belief map and affordable."""
         p = pose.position
-        if np.any(p < 0.0) or np.any(p > 1.0) or cost > mission.remaining_budget:
+        if np.any(p < 0.0) or np.any(p > 1.0) or cost > mission.remaining_budget - BUDGET_EPS:
             return False
-        buf = self._buf if self._buf is not None else traversal_buffer(mission.world.resolution)
-        return bool(
-            segment_clear_with_margin(
-                mission.belief.labels,
-                mission.pose.position,
-                p,
-                FREE,
-                UNKNOWN,
-                self._first_margin(mission),
-                buf,
-            )
+        ok = np.zeros(1, dtype=np.bool_)
+        clear_segments(
+            mission.belief.labels,
+            mission.pose.position[None, :],
+            p[None, :],
+            np.ones(1, dtype=np.bool_),
+            mission.config.graph.margin_voxels,
+            self.buf,
+            ok,
         )
+        return bool(ok[0])
 
     def _randn(self, *shape: int) -> np.ndarray:
-        """Standard normal samples for cma, from the planner's own generator."""
-        return self.rng.standard_normal(shape)
+        """Standard normal samples for cma, from the decision's random stream."""
+        return self.decision_rng.standard_normal(shape)
+
+
+@contextmanager
+def _quiet() -> Iterator[None]:
+    """Silence cma's warnings (it warns on flat fitness and such)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
 
 
 def _blas_controller() -> Any:
     """A ``threadpoolctl`` controller when that package is installed, else ``None``.
 
-    Every generation makes a few tiny triangular solves; a multi-threaded BLAS spends far
-    more on waking its threads than on the arithmetic (and on a loaded machine a solve of
-    a 20 x 20 system can take milliseconds), so the search runs with one BLAS thread.
+    Every generation makes a few tiny linear-algebra calls; a multi-threaded BLAS spends
+    far more on waking its threads than on the arithmetic (and on a loaded machine a
+    solve of a 20 x 20 system can take milliseconds), so the search runs with one BLAS
+    thread.
     """
     try:
         from threadpoolctl import ThreadpoolController
@@ -405,5 +366,4 @@ def _blas_controller() -> Any:
 
 def _snap(raw: np.ndarray, yaws: np.ndarray) -> np.ndarray:
     """Each angle in ``raw`` replaced by the circularly nearest yaw of ``yaws``."""
-    diff = np.abs(np.angle(np.exp(1j * (raw[..., None] - yaws))))
-    return yaws[np.argmin(diff, axis=-1)]
+    return yaws[np.argmin(yaw_gap(raw[..., None], yaws), axis=-1)]
