@@ -4,6 +4,7 @@ anytime loop and the per-decision random stream."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -14,12 +15,15 @@ from hypothesis import strategies as st
 from ipp3d.graph import GraphBuilder, GraphConfig
 from ipp3d.graph.costs import BUDGET_EPS, action_cost, action_costs, affordable_budget
 from ipp3d.graph.reachability import (
+    blocked_chains,
     clear_pairs,
     clear_segments,
     known_clearance,
     reachable_from,
 )
+from ipp3d.graph.roadmap import Roadmap
 from ipp3d.graph.sampling import AnnulusSampler
+from ipp3d.graph.tours import nearest_neighbour, tour_cost, two_opt
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
 from ipp3d.planners.base import Deadline
@@ -132,12 +136,57 @@ def test_pairs_without_margin_are_the_collision_test_of_a_known_grid() -> None:
             assert pairs[i, j] == (not segment_blocked(labels, points[i], points[j], FREE, buf))
 
 
+def test_a_chain_is_blocked_from_its_first_bad_hop_on() -> None:
+    labels = _labels_with_a_wall()
+    origin = np.array([0.31, 0.51, 0.51])
+    chains = np.array(
+        [
+            [[0.41, 0.51, 0.51], [0.43, 0.61, 0.51], [0.31, 0.61, 0.51]],  # clear
+            [[0.41, 0.51, 0.51], [0.71, 0.51, 0.51], [0.41, 0.61, 0.51]],  # through the wall
+            [[0.41, 0.51, 0.51], [0.41, 0.51, 1.21], [0.41, 0.51, 0.51]],  # leaves the cube
+        ]
+    )
+    blocked = blocked_chains(labels, origin, chains, 1, traversal_buffer(RES))
+    np.testing.assert_array_equal(
+        blocked, [[False, False, False], [False, True, True], [False, True, True]]
+    )
+
+
 def test_known_clearance_needs_a_known_neighbourhood() -> None:
     labels = np.full((10, 10, 10), FREE, dtype=np.uint8)
     labels[5, 5, 6] = UNKNOWN
     points = (np.array([[5, 5, 5], [5, 5, 2], [0, 0, 0]]) + 0.5) / 10
     np.testing.assert_array_equal(known_clearance(labels, points, 1), [False, True, True])
     np.testing.assert_array_equal(known_clearance(labels, points, 0), [True, True, True])
+
+
+def test_roadmap_routes_around_a_wall_and_pulls_the_string() -> None:
+    labels = _labels_with_a_wall()
+    # start and goal on either side of the wall, a detour around its end
+    points = np.array(
+        [[0.3, 0.5, 0.5], [0.7, 0.5, 0.5], [0.4, 0.92, 0.5], [0.5, 0.95, 0.5], [0.6, 0.92, 0.5]]
+    )
+    clear = clear_pairs(labels, points, 1)
+    assert not clear[0, 1]
+    roadmap = Roadmap(points, clear, edge_radius=0.5, neighbours=4)
+    route = roadmap.route(0, 1)
+    assert route[-1] == 1
+    legs = [0, *route]
+    assert all(clear[a, b] for a, b in itertools.pairwise(legs))
+    assert len(route) < 4  # at least one detour point skipped
+    length = sum(np.linalg.norm(points[b] - points[a]) for a, b in itertools.pairwise(legs))
+    assert roadmap.dist[0, 1] >= length - 1e-12
+
+
+def test_two_opt_uncrosses_an_open_path() -> None:
+    points = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [2.0, 1.0], [2.0, 0.0]])
+    cost = np.linalg.norm(points[:, None] - points[None], axis=-1)
+    crossing = [0, 3, 2, 1, 4]
+    better = two_opt(crossing, cost)
+    assert better[0] == 0
+    assert sorted(better) == sorted(crossing)
+    assert tour_cost(better, cost) < tour_cost(crossing, cost)
+    assert nearest_neighbour(crossing, cost)[:2] == [0, 2]
 
 
 # -- sampling ------------------------------------------------------------------------------

@@ -5,9 +5,9 @@ it: every crossed voxel is known ``FREE`` and, with ``margin > 0``, it keeps ``m
 voxels from known obstacles (or, from a start already closer than that, never gets
 closer). The dynamic graph and the search planners check the belief map with the graph's
 ``margin_voxels``; the oracle checks its own grid of the true world (obstacles already
-inflated) with ``margin = 0``: one test, two grids. Three batch shapes:
-:func:`reachable_from` (one origin, many ends), :func:`clear_segments` (start/end pairs)
-and :func:`clear_pairs` (every pair of a point set).
+inflated) with ``margin = 0``: one test, two grids. Batch shapes: :func:`reachable_from`
+(one origin, many ends), :func:`clear_segments` (start/end pairs), :func:`clear_pairs`
+(every pair of a point set) and :func:`blocked_chains` (polylines from one origin).
 """
 
 from __future__ import annotations
@@ -67,6 +67,28 @@ def clear_pairs(labels: np.ndarray, points: np.ndarray, margin: int) -> np.ndarr
     out[i, j] = ok
     out[j, i] = ok
     return out
+
+
+def blocked_chains(
+    labels: np.ndarray, origin: np.ndarray, points: np.ndarray, margin: int, buf: np.ndarray
+) -> np.ndarray:
+    """``P x H``: hop ``h`` of chain ``p`` (``origin -> points[p, 0] -> ... -> points[p, h]``)
+    or an earlier hop leaves the unit cube or is not clear (``points``: ``P x H x 3``)."""
+    n_chain, n_hop, _ = points.shape
+    outside = np.any((points < 0.0) | (points > 1.0), axis=-1)
+    starts = np.concatenate([np.broadcast_to(origin, (n_chain, 1, 3)), points[:, :-1]], axis=1)
+    inside_before = np.concatenate([np.ones((n_chain, 1), np.bool_), ~outside[:, :-1]], axis=1)
+    clear = np.zeros(n_chain * n_hop, dtype=np.bool_)
+    clear_segments(
+        labels,
+        starts.reshape(-1, 3),
+        np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3),
+        (~outside & inside_before).ravel(),
+        margin,
+        buf,
+        clear,
+    )
+    return np.logical_or.accumulate(~clear.reshape(n_chain, n_hop), axis=1)
 
 
 @numba.njit(cache=True, nogil=True)

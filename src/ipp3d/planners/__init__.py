@@ -15,11 +15,13 @@ from ipp3d.planners.base import (
     planner_class,
     register,
 )
+from ipp3d.planners.search import SearchPlanner
 
 __all__ = [
     "Decision",
     "Planner",
     "PlannerConfig",
+    "SearchPlanner",
     "available_planners",
     "greedy",
     "make_planner",

@@ -23,8 +23,8 @@ or its cost exceeds the remaining budget. Infeasible sequences score
 feasibility). The horizon shrinks near the end of the budget to what can still be
 afforded.
 
-Only the first waypoint is executed (returned as a :class:`~ipp3d.world.Pose`); it is
-re-checked before it is returned. If no feasible sequence was found, the planner falls
+Only the first waypoint is executed (returned as a :class:`~ipp3d.world.Pose`; it is
+feasible, as its sequence was). If no feasible sequence was found, the planner falls
 back to the best legal node of ``mission.graph`` by one-step UCB per cost (the
 ``greedy`` score) and returns its index. Compute budget: an iteration is one CMA-ES
 generation, run by the search planners' anytime loop (:mod:`ipp3d.planners.search`: the
@@ -38,8 +38,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
 from typing import Any
 
 import numpy as np
@@ -48,10 +46,10 @@ from ipp3d.belief.fantasy import FantasyGP
 from ipp3d.config import require
 from ipp3d.errors import ConfigError
 from ipp3d.graph.costs import BUDGET_EPS, per_cost, turn_costs
-from ipp3d.graph.reachability import clear_segments
+from ipp3d.graph.reachability import blocked_chains
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Clock, Decision, SearchConfig, register
-from ipp3d.planners.search import SearchPlanner
+from ipp3d.planners.search import SearchPlanner, one_blas_thread
 from ipp3d.world.pose import Pose, yaw_changed, yaw_gap
 
 _DIMS_PER_HOP = 4
@@ -160,16 +158,13 @@ class CmaesPlanner(SearchPlanner):
         self._cma = cma
         self._warm: np.ndarray | None = None
         self._warm_target: Pose | None = None
-        self._threads = _blas_controller()
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
         self._warm, self._warm_target = None, None
 
     def plan(self, mission: Mission) -> Decision:
-        threads = self._threads
-        one_thread = nullcontext() if threads is None else threads.limit(limits=1, user_api="blas")
-        with one_thread:  # single-threaded BLAS while searching (see _blas_controller)
+        with one_blas_thread():  # cma's small linear algebra, every generation
             return super().plan(mission)
 
     # -- the search ----------------------------------------------------------------------
@@ -196,13 +191,13 @@ class CmaesPlanner(SearchPlanner):
             "maxiter": _UNLIMITED_GENERATIONS,
             "popsize": cfg.population(horizon),
         }
-        with _quiet():
+        with warnings.catch_warnings(action="ignore"):  # cma warns on flat fitness and such
             self._es = self._cma.CMAEvolutionStrategy(starts[k0], cfg.sigma0, opts)
 
     def iterate(self) -> bool:
         """One CMA-ES generation; False once cma's own stopping criteria hold."""
         es = self._es
-        with _quiet():
+        with warnings.catch_warnings(action="ignore"):
             if es.stop():
                 return False
             population = np.asarray(es.ask())
@@ -214,17 +209,15 @@ class CmaesPlanner(SearchPlanner):
         return True
 
     def best(self, mission: Mission) -> Decision | None:
-        """The best sequence's first waypoint, when it is feasible (re-checked)."""
-        if self._best_f < self.config.infeasible_penalty:
-            seq = Sequences(self._best_x[None, :], mission, self._yaws)
-            x, y, z = (float(v) for v in seq.positions[0, 0])
-            first = Pose(x, y, z, float(seq.yaws[0, 0]))
-            if self._first_is_feasible(mission, first, float(seq.cost[0, 0])):
-                self._warm = self._best_x.reshape(self._horizon, _DIMS_PER_HOP)
-                self._warm_target = first
-                return first
+        """The first waypoint of the best sequence, when that sequence is feasible."""
         self._warm, self._warm_target = None, None
-        return None
+        if self._best_f >= self.config.infeasible_penalty:
+            return None
+        seq = Sequences(self._best_x[None, :], mission, self._yaws)
+        x, y, z = (float(v) for v in seq.positions[0, 0])
+        self._warm = self._best_x.reshape(self._horizon, _DIMS_PER_HOP)
+        self._warm_target = Pose(x, y, z, float(seq.yaws[0, 0]))
+        return self._warm_target
 
     def node_scores(self, mission: Mission) -> np.ndarray:
         """The ``greedy`` score: UCB per unit cost of every node."""
@@ -236,28 +229,14 @@ class CmaesPlanner(SearchPlanner):
         """Objective to minimise for a population ``x`` (``P x 4H``): ``-J`` or a penalty."""
         cfg = self.config
         seq = Sequences(x, mission, yaws)
-        n_pop, horizon = seq.length.shape
-        ends = seq.positions
-        outside = np.any((ends < 0.0) | (ends > 1.0), axis=-1)
-        starts = np.concatenate(
-            [np.broadcast_to(mission.pose.position, (n_pop, 1, 3)), ends[:, :-1]], axis=1
-        )
-        check = ~outside & ~np.concatenate(
-            [np.zeros((n_pop, 1), np.bool_), outside[:, :-1]], axis=1
-        )
-        clear = np.zeros(n_pop * horizon, dtype=np.bool_)
-        margin = mission.config.graph.margin_voxels
-        clear_segments(
+        outside = np.any((seq.positions < 0.0) | (seq.positions > 1.0), axis=-1)
+        blocked = blocked_chains(
             mission.belief.labels,
-            starts.reshape(-1, 3),
-            np.ascontiguousarray(ends).reshape(-1, 3),
-            check.ravel(),
-            margin,
+            mission.pose.position,
+            seq.positions,
+            mission.config.graph.margin_voxels,
             self.buf,
-            clear,
         )
-        # a hop after a blocked one is blocked too
-        blocked = np.logical_or.accumulate(outside | ~clear.reshape(n_pop, horizon), axis=1)
         over = seq.total_cost > mission.remaining_budget - BUDGET_EPS
         violations = outside.sum(axis=1) + blocked.sum(axis=1) + seq.stays.sum(axis=1) + over
         utility = self.sequence_utility(self._fantasy, seq.actions)
@@ -319,49 +298,9 @@ class CmaesPlanner(SearchPlanner):
             starts.append(np.tile(hop, horizon))
         return np.array(starts, dtype=np.float64)
 
-    def _first_is_feasible(self, mission: Mission, pose: Pose, cost: float) -> bool:
-        """The first waypoint is inside, reachable in the belief map and affordable."""
-        p = pose.position
-        if np.any(p < 0.0) or np.any(p > 1.0) or cost > mission.remaining_budget - BUDGET_EPS:
-            return False
-        ok = np.zeros(1, dtype=np.bool_)
-        clear_segments(
-            mission.belief.labels,
-            mission.pose.position[None, :],
-            p[None, :],
-            np.ones(1, dtype=np.bool_),
-            mission.config.graph.margin_voxels,
-            self.buf,
-            ok,
-        )
-        return bool(ok[0])
-
     def _randn(self, *shape: int) -> np.ndarray:
         """Standard normal samples for cma, from the decision's random stream."""
         return self.decision_rng.standard_normal(shape)
-
-
-@contextmanager
-def _quiet() -> Iterator[None]:
-    """Silence cma's warnings (it warns on flat fitness and such)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        yield
-
-
-def _blas_controller() -> Any:
-    """A ``threadpoolctl`` controller when that package is installed, else ``None``.
-
-    Every generation makes a few tiny linear-algebra calls; a multi-threaded BLAS spends
-    far more on waking its threads than on the arithmetic (and on a loaded machine a
-    solve of a 20 x 20 system can take milliseconds), so the search runs with one BLAS
-    thread.
-    """
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:  # pragma: no cover - optional speed-up
-        return None
-    return ThreadpoolController()
 
 
 def _snap(raw: np.ndarray, yaws: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 
 from ipp3d.config import require
+from ipp3d.graph.costs import per_cost
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 
@@ -37,8 +38,7 @@ class GreedyPlanner(Planner):
         """UCB-per-cost of every node; illegal nodes get ``-inf``."""
         g = mission.graph
         ucb = mission.graph_mean + self.config.beta * np.sqrt(mission.graph_var)
-        score = ucb / np.maximum(g.cost, self.config.min_cost)
-        return np.where(g.legal, score, -np.inf)
+        return per_cost(ucb, g.cost, g.legal, self.config.min_cost)
 
     def plan(self, mission: Mission) -> Decision:
         return int(np.argmax(self.scores(mission)))

@@ -15,13 +15,14 @@ fruit) and plans the whole mission once, on its first decision:
    (fruit is split between trees, not by size); with ``"surface"`` every voxel is.
 3. **Routing.** Views are joined by straight segments checked against the *true* grid
    inflated by ``margin_voxels``; pairs that are blocked (a tree in between) are routed
-   through a roadmap of the views (shortest paths over clear segments to each view's
-   ``roadmap_neighbours`` nearest views within ``edge_radius``), then shortened by
-   skipping waypoints whose shortcut is clear.
+   through a roadmap of the views (:class:`~ipp3d.graph.roadmap.Roadmap`: shortest paths
+   over clear segments to each view's ``roadmap_neighbours`` nearest views within
+   ``edge_radius``, shortened by skipping waypoints whose shortcut is clear).
 4. **Tour.** Greedy insertion picks the view with the best new coverage per extra tour
    cost until the budget is spent; the tour is then re-ordered by a TSP heuristic (the
    shorter of 2-opt on the insertion order and nearest neighbour + 2-opt) and the freed
-   budget is filled again, for ``improve_rounds`` rounds or until ``improve_time`` is spent.
+   budget is filled again, for ``improve_rounds`` rounds or until ``improve_time`` is
+   spent (:class:`~ipp3d.graph.tours.CoverageTour`).
 
 Compute budget: the first decision is a search run by the search planners' anytime loop
 (:mod:`ipp3d.planners.search`) with ``improve_time`` as its step time: the views, their
@@ -43,12 +44,13 @@ from typing import Literal
 
 import numpy as np
 from scipy import ndimage, sparse
-from scipy.sparse.csgraph import shortest_path
 
 from ipp3d.config import require
 from ipp3d.errors import IllegalActionError
 from ipp3d.graph.costs import BUDGET_EPS, turn_costs
 from ipp3d.graph.reachability import clear_pairs
+from ipp3d.graph.roadmap import Roadmap
+from ipp3d.graph.tours import CoverageTour
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Clock, Decision, PlannerConfig, register
 from ipp3d.planners.search import SearchPlanner
@@ -59,11 +61,7 @@ from ipp3d.world.voxels import FREE, OCCUPIED, voxel_centre, voxel_index
 from ipp3d.world.world import World, solid_region, surface_slots
 
 _TINY = 1e-12
-"""Guards divisions by a zero direction component and zero-length roadmap edges."""
-_TWO_OPT_EPS = 1e-12
-"""A 2-opt move must shorten the path by more than this (float noise)."""
-_NO_PATH = -9999
-"""scipy's predecessor marker for 'no path'."""
+"""Guards divisions by a zero direction component."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,7 +130,7 @@ class OraclePlanner(SearchPlanner):
         """The selected view poses in flight order."""
         self._next = 0
         self._planned = False
-        self._search: _TourSearch | None = None
+        self._search: CoverageTour | None = None
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
@@ -161,12 +159,13 @@ class OraclePlanner(SearchPlanner):
         vis, weights = self._visibility(mission, views)
         nodes = np.vstack([np.asarray(start, dtype=np.float64)[None, :], views])
         clear = clear_pairs(flight, nodes[:, :3], margin=0)  # the margin is in the grid
-        dist, pred = self._routes(nodes[:, :3], clear)
+        cfg = self.config
+        roadmap = Roadmap(nodes[:, :3], clear, cfg.edge_radius, cfg.roadmap_neighbours)
         yaw = nodes[:, 3]
-        cost = dist + turn_costs(yaw[:, None], yaw[None, :], mission.config.graph.yaw_cost)
+        cost = roadmap.dist + turn_costs(yaw[:, None], yaw[None, :], mission.config.graph.yaw_cost)
         limit = mission.remaining_budget - BUDGET_EPS
-        self._search = _TourSearch(cost, vis, weights, limit, self.config.min_cost)
-        self._route = (nodes, clear, pred)
+        self._search = CoverageTour(cost, vis, weights, limit, cfg.min_cost)
+        self._route = (nodes, roadmap)
 
     def iterate(self) -> bool:
         search = self._search
@@ -175,10 +174,10 @@ class OraclePlanner(SearchPlanner):
     def best(self, mission: Mission) -> Decision | None:
         """The next pose of the plan (the plan is made from the search once it ends)."""
         if self._search is not None:
-            nodes, clear, pred = self._route
+            nodes, roadmap = self._route
             tour = self._search.tour
             self.tour = [Pose.from_array(nodes[i]) for i in tour[1:]]
-            self.waypoints = self._expand(tour, nodes, clear, pred)
+            self.waypoints = self._expand(tour, nodes, roadmap)
             self._planned, self._next, self._search = True, 0, None
         if self._next >= len(self.waypoints):
             return None
@@ -278,120 +277,15 @@ class OraclePlanner(SearchPlanner):
         )
         return vis, weight
 
-    def _routes(self, points: np.ndarray, clear: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Travel distance between all node pairs and the roadmap predecessors.
-
-        Clear pairs fly straight; the others take the shortest path over the roadmap:
-        each node joined to its ``roadmap_neighbours`` nearest nodes by clear segments no
-        longer than ``edge_radius`` (the start joins every node it sees).
-        """
-        cfg = self.config
-        euclid = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
-        candidate = np.where(clear & (euclid <= cfg.edge_radius), euclid, np.inf)
-        np.fill_diagonal(candidate, np.inf)
-        k = min(cfg.roadmap_neighbours, points.shape[0] - 1)
-        edges = np.zeros_like(clear)
-        if k > 0:
-            nearest = np.argpartition(candidate, k - 1, axis=1)[:, :k]
-            rows = np.repeat(np.arange(points.shape[0]), k)
-            edges[rows, nearest.ravel()] = True
-        edges &= np.isfinite(candidate)
-        edges |= edges.T
-        edges[0, :] = clear[0, :]
-        edges[:, 0] = clear[:, 0]
-        np.fill_diagonal(edges, False)
-        graph = sparse.csr_matrix(np.where(edges, np.maximum(euclid, _TINY), 0.0))
-        dist, pred = shortest_path(graph, method="D", directed=False, return_predecessors=True)
-        dist = np.where(clear, euclid, dist)
-        return dist, pred
-
-    def _expand(
-        self,
-        tour: list[int],
-        nodes: np.ndarray,
-        clear: np.ndarray,
-        pred: np.ndarray,
-    ) -> list[Pose]:
+    def _expand(self, tour: list[int], nodes: np.ndarray, roadmap: Roadmap) -> list[Pose]:
         """The tour as flyable poses: roadmap detours, shortened, yaw of the next view."""
         poses: list[Pose] = []
         for a, b in itertools.pairwise(tour):
-            route = [b] if clear[a, b] else _roadmap_path(pred, a, b)
+            route = roadmap.route(a, b)
             if not route:  # unreachable (never selected: its cost is infinite)
                 break
-            yaw = float(nodes[b, 3])
-            for k in _shortcut([a, *route], clear)[1:]:
-                x, y, z = (float(v) for v in nodes[k, :3])
-                poses.append(Pose(x, y, z, yaw))
+            poses += [Pose(*(float(v) for v in nodes[k, :3]), float(nodes[b, 3])) for k in route]
         return poses
-
-
-class _TourSearch:
-    """The oracle's tour search: greedy coverage-per-cost insertion, then rounds of TSP
-    re-ordering that each fill the freed budget again (one :meth:`step` each)."""
-
-    def __init__(
-        self,
-        cost: np.ndarray,
-        vis: sparse.csr_matrix,
-        weights: np.ndarray,
-        limit: float,
-        min_cost: float,
-    ) -> None:
-        self.cost, self.vis, self.weights = cost, vis, weights
-        self._vis_bool = vis.astype(np.bool_)
-        self.limit = limit
-        """Longest tour (the remaining budget, less float noise)."""
-        self.min_cost = min_cost
-        self.covered = np.zeros(weights.shape[0], dtype=np.bool_)
-        self.tour: list[int] = [0]
-        self._started = False
-        self._done = False
-
-    def step(self) -> bool:
-        """Build the first tour, or run one improvement round; False when done."""
-        if self._done:
-            return False
-        if not self._started:
-            self._started = True
-            self.tour = self._fill(self.tour)
-            return True
-        best = _two_opt(self.tour, self.cost)
-        nearest = _two_opt(_nearest_neighbour(self.tour, self.cost), self.cost)
-        if _tour_cost(nearest, self.cost) < _tour_cost(best, self.cost):
-            best = nearest
-        if _tour_cost(best, self.cost) >= _tour_cost(self.tour, self.cost) - BUDGET_EPS:
-            self._done = True  # no shorter order: this round was the last
-        else:
-            self.tour = self._fill(best)
-        return True
-
-    def _fill(self, tour: list[int]) -> list[int]:
-        """Insert views (cheapest position, best gain per cost) while the budget allows."""
-        cost = self.cost
-        in_tour = np.zeros(cost.shape[0], dtype=np.bool_)
-        in_tour[tour] = True
-        length = _tour_cost(tour, cost)
-        while True:
-            gain = np.zeros(cost.shape[0])
-            gain[1:] = self.vis @ (self.weights * ~self.covered)
-            t = np.asarray(tour)
-            at_end = cost[t[-1]]
-            if len(t) > 1:
-                between = cost[t[:-1]] + cost[t[1:]] - cost[t[:-1], t[1:]][:, None]
-                insert = np.vstack([between, at_end[None, :]])
-            else:
-                insert = at_end[None, :]
-            where = np.argmin(insert, axis=0)
-            extra = insert[where, np.arange(cost.shape[0])]
-            ok = ~in_tour & (gain > 0) & np.isfinite(extra) & (length + extra <= self.limit)
-            if not ok.any():
-                return tour
-            ratio = np.where(ok, gain / np.maximum(extra, self.min_cost), -np.inf)
-            v = int(np.argmax(ratio))
-            tour.insert(int(where[v]) + 1, v)
-            in_tour[v] = True
-            length += float(extra[v])
-            self.covered |= self._vis_bool[v - 1].toarray().ravel()
 
 
 def _solid_shape(solid: Tree | Crown):
@@ -413,66 +307,3 @@ def _solid_shape(solid: Tree | Crown):
         return min(along_x, along_y)
 
     return 0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.0, float(hi[2]), square
-
-
-def _tour_cost(tour: list[int], cost: np.ndarray) -> float:
-    t = np.asarray(tour)
-    return float(cost[t[:-1], t[1:]].sum()) if len(t) > 1 else 0.0
-
-
-def _nearest_neighbour(tour: list[int], cost: np.ndarray) -> list[int]:
-    """Nearest-neighbour order of the tour's nodes from its fixed start ``tour[0]``."""
-    left = set(tour[1:])
-    order = [tour[0]]
-    while left:
-        rest = np.fromiter(left, dtype=np.int64)
-        nxt = int(rest[np.argmin(cost[order[-1], rest])])
-        order.append(nxt)
-        left.remove(nxt)
-    return order
-
-
-def _two_opt(tour: list[int], cost: np.ndarray) -> list[int]:
-    """2-opt on an open path with a fixed first node (symmetric costs)."""
-    t = list(tour)
-    n = len(t)
-    improved = True
-    while improved:
-        improved = False
-        for i in range(1, n - 1):
-            a = t[i - 1]
-            for j in range(i + 1, n):
-                b, c = t[i], t[j]
-                d = t[j + 1] if j + 1 < n else None
-                before = cost[a, b] + (cost[c, d] if d is not None else 0.0)
-                after = cost[a, c] + (cost[b, d] if d is not None else 0.0)
-                if after < before - _TWO_OPT_EPS:
-                    t[i : j + 1] = t[i : j + 1][::-1]
-                    improved = True
-    return t
-
-
-def _roadmap_path(pred: np.ndarray, a: int, b: int) -> list[int]:
-    """Nodes after ``a`` up to ``b`` on the shortest roadmap path (empty if none)."""
-    path = [b]
-    while path[-1] != a:
-        p = int(pred[a, path[-1]])
-        if p == _NO_PATH or p < 0:
-            return []
-        path.append(p)
-    return path[::-1][1:]
-
-
-def _shortcut(route: list[int], clear: np.ndarray) -> list[int]:
-    """Drop intermediate nodes whose bypass is clear (string pulling)."""
-    if len(route) <= 2:
-        return route
-    out = [route[0]]
-    i = 0
-    while i < len(route) - 1:
-        j = len(route) - 1
-        while j > i + 1 and not clear[route[i], route[j]]:
-            j -= 1
-        out.append(route[j])
-        i = j
-    return out

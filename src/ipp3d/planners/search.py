@@ -27,7 +27,10 @@ seed and ``k`` alone: how far a time-limited search got never shifts a later dec
 from __future__ import annotations
 
 import abc
+import functools
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
+from typing import Any
 
 import numpy as np
 
@@ -73,6 +76,27 @@ def information_per_cost(mission: Mission, info_weight: float) -> np.ndarray:
         mission.graph_mean, mission.graph_var, gp.prior_var, gp.noise_var, info_weight
     )
     return per_cost(gain, g.cost, g.legal, MIN_COST)
+
+
+@functools.cache
+def _blas_controller() -> Any:
+    """A ``threadpoolctl`` controller (scanning the loaded libraries once), else ``None``."""
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - optional speed-up
+        return None
+    return ThreadpoolController()
+
+
+def one_blas_thread() -> AbstractContextManager[Any]:
+    """Run a block with one BLAS thread (when ``threadpoolctl`` is installed).
+
+    A search that makes many tiny linear-algebra calls loses more to a multi-threaded
+    BLAS waking its threads than it spends on the arithmetic (on a loaded machine a solve
+    of a 20 x 20 system can take milliseconds).
+    """
+    controller = _blas_controller()
+    return nullcontext() if controller is None else controller.limit(limits=1, user_api="blas")
 
 
 class SearchPlanner(AnytimePlanner):

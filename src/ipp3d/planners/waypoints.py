@@ -17,11 +17,10 @@ import numpy as np
 
 from ipp3d.config import read_utf8
 from ipp3d.errors import PathFileError
+from ipp3d.graph.costs import BUDGET_EPS
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 from ipp3d.world.pose import Pose
-
-_BUDGET_EPS = 1e-9
 
 
 def load_waypoints(path: str | Path) -> list[Pose]:
@@ -113,6 +112,6 @@ class WaypointsPlanner(Planner):
     def finished(self, mission: Mission) -> bool:
         return (
             self._next >= len(self.waypoints)
-            or mission.remaining_budget <= _BUDGET_EPS
+            or mission.remaining_budget <= BUDGET_EPS
             or mission.truncated
         )
