@@ -28,10 +28,9 @@ from tqdm import tqdm
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
+from ipp3d.seeding import TEST_SEED0
 from ipp3d.world import World, random_orchard
 
-FIRST_TEST_WORLD = 1000
-"""Seed of the first test world (the benchmark's default ``--seed0``)."""
 POSITION_TOL = 1e-12
 """Two poses closer than this (per coordinate) share a position: the step was a turn."""
 
@@ -105,7 +104,7 @@ def main() -> None:
     ap.add_argument("--planners", default="rl,greedy,random")
     ap.add_argument("--worlds", type=int, default=25)
     ap.add_argument("--trials", type=int, default=4)
-    ap.add_argument("--seed0", type=int, default=FIRST_TEST_WORLD)
+    ap.add_argument("--seed0", type=int, default=TEST_SEED0)
     ap.add_argument("--budget", type=float, default=10.0)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")

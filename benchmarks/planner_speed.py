@@ -18,10 +18,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 from ipp3d.cli.benchmark_cmd import parse_planner_options
-from ipp3d.evaluation.benchmark import DEFAULT_SEED0, warm_up
+from ipp3d.evaluation.benchmark import warm_up
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import MissionConfig
 from ipp3d.planners import available_planners, make_planner
+from ipp3d.seeding import TEST_SEED0
 from ipp3d.world import World, random_orchard
 
 NEEDS_INPUT = {"waypoints"}
@@ -33,7 +34,7 @@ def main() -> None:
     default = ",".join(p for p in available_planners() if p not in NEEDS_INPUT)
     ap.add_argument("--planners", default=default)
     ap.add_argument("--budget", type=float, default=10.0)
-    ap.add_argument("--world-seed", type=int, default=DEFAULT_SEED0)
+    ap.add_argument("--world-seed", type=int, default=TEST_SEED0)
     ap.add_argument("--planner-option", action="append", default=[])
     args = ap.parse_args()
     options = parse_planner_options(args.planner_option)

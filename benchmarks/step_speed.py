@@ -27,9 +27,8 @@ from sklearn.gaussian_process.kernels import ConstantKernel, Matern
 from ipp3d.belief.gp import embed_actions
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
+from ipp3d.seeding import TEST_SEED0
 from ipp3d.world import World, random_orchard
-
-FIRST_TEST_WORLD = 1000
 
 
 def sklearn_gp(config) -> GaussianProcessRegressor:
@@ -53,7 +52,7 @@ def main() -> None:
     # warm-up: compile the numba kernels outside the measurement
     Mission(World(random_orchard(0)), config, seed=0).step(0)
     for w in range(args.worlds):
-        world = World(random_orchard(FIRST_TEST_WORLD + w))
+        world = World(random_orchard(TEST_SEED0 + w))
         mission = Mission(world, config, seed=w)
         planner = make_planner("greedy")
         planner.reset(mission, np.random.default_rng(w))

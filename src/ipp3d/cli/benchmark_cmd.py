@@ -19,8 +19,9 @@ from ipp3d.cli.common import (
     seed_int,
 )
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import DEFAULT_SEED0, MISSIONS_FILE, Protocol, run_benchmark
+from ipp3d.evaluation.benchmark import MISSIONS_FILE, Protocol, run_benchmark
 from ipp3d.ray_connect import connect_ray
+from ipp3d.seeding import TEST_SEED0
 
 EXIT_ALL_FAILED = 1
 """Exit status when not a single mission of the protocol succeeded."""
@@ -54,7 +55,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=positive_int, required=True)
     add_budget_arg(p)
     p.add_argument("--out", type=Path, required=True, help="benchmark folder (resumable)")
-    p.add_argument("--seed0", type=seed_int, default=DEFAULT_SEED0, help="first test-world seed")
+    p.add_argument("--seed0", type=seed_int, default=TEST_SEED0, help="first test-world seed")
     p.add_argument(
         "--workers", type=positive_int, default=os.cpu_count() or 1, help="local processes"
     )

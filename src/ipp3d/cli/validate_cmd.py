@@ -25,9 +25,9 @@ from ipp3d.evaluation.validate import (
     TABLE_FILE,
     TOP_CANDIDATES,
     VALIDATION_BUDGET,
-    VALIDATION_SEED0,
     VALIDATION_WORLDS,
 )
+from ipp3d.seeding import HIGH_VALIDATION_SEED0, VALIDATION_SEED0, VALIDATION_SEEDS
 
 EXIT_FAILED_MISSIONS = 1
 """Exit status when some missions failed (their scores are missing; rerun to retry)."""
@@ -61,7 +61,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--seed0",
         type=seed_int,
         default=VALIDATION_SEED0,
-        help=f"first validation world (default {VALIDATION_SEED0}; 2000–2029 or >= 1000000)",
+        help=f"first validation world (default {VALIDATION_SEED0}; {VALIDATION_SEEDS.start}–"
+        f"{VALIDATION_SEEDS.stop - 1} or >= {HIGH_VALIDATION_SEED0})",
     )
     p.add_argument("--trials", type=positive_int, default=1, help="trials per world")
     p.add_argument("--budget", type=positive_float, default=VALIDATION_BUDGET)

@@ -40,14 +40,13 @@ from ipp3d.io import atomic_write_text
 from ipp3d.mission.config import MissionConfig
 from ipp3d.planners.base import make_planner, planner_class
 from ipp3d.ray_connect import connect_ray
+from ipp3d.seeding import TEST_SEED0
 
 try:
     import fcntl
 except ImportError:  # not POSIX: folders are not locked
     fcntl = None  # type: ignore[assignment]
 
-DEFAULT_SEED0 = 1000
-"""First test-world seed: training never uses seeds from here on."""
 CURVE_STEP = 0.25
 """Spacing of the budget grid of the discovery curves."""
 MISSION_COLUMNS = (
@@ -106,7 +105,7 @@ class Protocol:
     worlds: int
     trials: int
     budget: float
-    seed0: int = DEFAULT_SEED0
+    seed0: int = TEST_SEED0
     config: MissionConfig = dataclasses.field(default_factory=MissionConfig)
     planner_options: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 

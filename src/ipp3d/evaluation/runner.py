@@ -12,6 +12,7 @@ import numpy as np
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Planner
+from ipp3d.seeding import MISSION_STREAM, PLANNER_STREAM, stream
 from ipp3d.world.pose import Pose
 from ipp3d.world.world import World
 
@@ -60,22 +61,16 @@ class MissionResult:
 
 MissionSeed = int | tuple[int, ...]
 """A mission seed: one integer, or several (e.g. world seed and trial)."""
-_PLANNER_STREAM = 7
-_MISSION_STREAM = 3
-
-
-def _entropy(seed: MissionSeed) -> list[int]:
-    return [int(s) for s in seed] if isinstance(seed, tuple) else [int(seed)]
 
 
 def planner_rng(seed: MissionSeed) -> np.random.Generator:
     """The planner's own stream for a mission seed (independent of graph sampling)."""
-    return np.random.default_rng(np.random.SeedSequence([*_entropy(seed), _PLANNER_STREAM]))
+    return np.random.default_rng(stream(seed, PLANNER_STREAM))
 
 
 def mission_seed(seed: MissionSeed) -> np.random.SeedSequence:
     """The mission's (graph sampling) stream for a mission seed."""
-    return np.random.SeedSequence([*_entropy(seed), _MISSION_STREAM])
+    return stream(seed, MISSION_STREAM)
 
 
 def _row(m: Mission, replan_ms: float) -> dict[str, float]:

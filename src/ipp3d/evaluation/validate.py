@@ -40,12 +40,17 @@ from typing import Any
 
 from ipp3d._parent_watch import exit_with_parent
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import DEFAULT_SEED0, MissionSpec, run_spec
+from ipp3d.evaluation.benchmark import MissionSpec, run_spec
 from ipp3d.io import atomic_write_bytes, atomic_write_text, write_csv
 from ipp3d.mission.config import MissionConfig
+from ipp3d.seeding import (
+    HIGH_VALIDATION_SEED0,
+    TEST_SEED0,
+    TEST_WORLDS,
+    VALIDATION_SEED0,
+    VALIDATION_SEEDS,
+)
 
-VALIDATION_SEED0 = 2000
-"""First validation world (set A starts here)."""
 VALIDATION_WORLDS = 10
 """Worlds of set A, scored on every snapshot."""
 CONFIRM_WORLDS = 20
@@ -54,12 +59,6 @@ TOP_CANDIDATES = 5
 """Best snapshots on set A that are also scored on set B (with the last one)."""
 VALIDATION_BUDGET = 10.0
 """Mission budget of the validation protocol (the test protocol's)."""
-RESERVED_SEEDS = range(2000, 2030)
-"""The block of world seeds reserved for model selection."""
-HIGH_SEED0 = 1_000_000
-"""Seeds from here on are free for model selection too."""
-TEST_WORLDS = 25
-"""Test worlds of the benchmark protocol, from :data:`DEFAULT_SEED0` (never validated on)."""
 SCENARIO = "random"
 """Validation worlds use the random layout of the test worlds (training uses the grid)."""
 LOG_DIR = "validation"
@@ -99,13 +98,14 @@ Key = tuple[str, int, int]
 def check_seeds(first: int, count: int) -> None:
     """ConfigError unless worlds ``first .. first + count - 1`` are validation worlds."""
     last = first + count - 1
-    if first >= HIGH_SEED0 or (first in RESERVED_SEEDS and last in RESERVED_SEEDS):
+    if first >= HIGH_VALIDATION_SEED0 or (first in VALIDATION_SEEDS and last in VALIDATION_SEEDS):
         return
-    test = f"{DEFAULT_SEED0}–{DEFAULT_SEED0 + TEST_WORLDS - 1}"
+    test = f"{TEST_SEED0}–{TEST_SEED0 + TEST_WORLDS - 1}"
+    reserved = f"{VALIDATION_SEEDS.start}–{VALIDATION_SEEDS.stop - 1}"
     raise ConfigError(
-        f"validation worlds {first}–{last}: model selection uses worlds "
-        f"{RESERVED_SEEDS.start}–{RESERVED_SEEDS.stop - 1} or seeds >= {HIGH_SEED0}, never "
-        f"the test worlds {test} (check --seed0, --worlds, --confirm-worlds)"
+        f"validation worlds {first}–{last}: model selection uses worlds {reserved} or seeds "
+        f">= {HIGH_VALIDATION_SEED0}, never the test worlds {test} (check --seed0, --worlds, "
+        "--confirm-worlds)"
     )
 
 

@@ -19,12 +19,12 @@ from ipp3d.errors import ConfigError
 from ipp3d.graph.features import FEATURE_BOUND, N_NODE_FEATURES, node_features
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
+from ipp3d.seeding import SEED_BOUND
 from ipp3d.world.generate import grid_orchard, random_orchard
 from ipp3d.world.scenario import Scenario
 from ipp3d.world.world import World
 
 ENV_ID = "ipp3d/DynamicGraphIPP-v0"
-_SEED_BOUND = 2**31 - 1
 MAX_BUDGET = 1000.0
 """Upper bound of the budget in the observation space."""
 
@@ -101,7 +101,7 @@ class DynamicGraphIPPEnv(gym.Env):
         seed = (
             self.world_seed
             if self.world_seed is not None
-            else int(self.np_random.integers(_SEED_BOUND))
+            else int(self.np_random.integers(SEED_BOUND))
         )
         make = grid_orchard if self.scenario == "grid" else random_orchard
         return World(make(seed, self.config.orchard))
@@ -138,7 +138,7 @@ class DynamicGraphIPPEnv(gym.Env):
         super().reset(seed=seed)
         world = self._world()
         budget = float(self.np_random.uniform(*self.budget_range))
-        mission_seed = int(self.np_random.integers(_SEED_BOUND))
+        mission_seed = int(self.np_random.integers(SEED_BOUND))
         self.mission = Mission(world, self.config, seed=mission_seed, budget=budget)
         self._env_steps = 0
         return self._obs(), self._info()

@@ -23,9 +23,7 @@ from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
 from ipp3d.policy.inputs import Observation
 from ipp3d.policy.network import AttentionPolicy, PolicyInput
 from ipp3d.policy.rollout import MissionEnv
-
-_DEMO_STREAM = 13
-"""SeedSequence key of the demonstration episodes (distinct from the PPO episodes)."""
+from ipp3d.seeding import DEMO_STREAM, stream
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,7 +67,7 @@ def collect_demos(
     teacher = GreedyPlanner(GreedyConfig(beta=config.teacher_beta))
     demos = []
     for i in range(config.episodes):
-        obs = env.reset(np.random.SeedSequence([run_seed, _DEMO_STREAM, i]))
+        obs = env.reset(stream(run_seed, DEMO_STREAM, i))
         observations, actions, rewards = [], [], []
         done = False
         while not done and len(actions) < env.episode.max_steps:

@@ -56,6 +56,7 @@ from ipp3d.policy.imitation import ImitationConfig, warm_start
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
 from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory, Trajectory
 from ipp3d.policy.workers import Backend, EnvFactory, make_backend, to_numpy_weights
+from ipp3d.seeding import TORCH_STREAM, stream
 
 METRIC_COLUMNS = (
     "update",
@@ -77,8 +78,6 @@ METRIC_COLUMNS = (
     "explained_variance",
     "lr",
 )
-_TORCH_SEED_STREAM = 5
-"""SeedSequence key of the network-initialisation and minibatch-shuffling stream."""
 _IMITATION_SEED_OFFSET = 2
 """Offset of the warm start's shuffling generator from the minibatch generator's seed."""
 
@@ -242,7 +241,7 @@ class Trainer:
         self.config = config
         torch.set_num_threads(config.torch_threads)
         self.factory = factory or MissionEnvFactory(config.mission, config.episode)
-        ss = np.random.SeedSequence([config.seed, _TORCH_SEED_STREAM])
+        ss = stream(config.seed, TORCH_STREAM)
         torch_seed = int(ss.generate_state(1, np.uint64)[0] >> 1)
         init_gen = torch.Generator().manual_seed(torch_seed)
         with torch.random.fork_rng(devices=[]):

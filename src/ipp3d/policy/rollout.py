@@ -22,19 +22,14 @@ from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.policy.inputs import Observation, observe
 from ipp3d.policy.network import AttentionPolicy, PolicyInput
+from ipp3d.seeding import EPISODE_STREAM, SEED_BOUND, TEST_WORLD_SEEDS, stream
 from ipp3d.world.generate import grid_orchard, random_orchard
 from ipp3d.world.world import World
-
-TEST_WORLD_SEEDS = range(1000, 1025)
-"""World seeds of the benchmark's test worlds; training never draws them."""
-_EPISODE_STREAM = 11
-"""SeedSequence key of the per-episode streams (distinct from other uses of the seed)."""
-_SEED_BOUND = 2**31 - 1
 
 
 def episode_seed(run_seed: int, episode: int) -> np.random.SeedSequence:
     """The seed sequence of episode ``episode`` of the run seeded ``run_seed``."""
-    return np.random.SeedSequence([run_seed, _EPISODE_STREAM, episode])
+    return stream(run_seed, EPISODE_STREAM, episode)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +87,7 @@ class MissionEnv:
     def world_seed(self, rng: np.random.Generator) -> int:
         """A training world seed, never one of the test worlds."""
         while True:
-            seed = int(rng.integers(_SEED_BOUND))
+            seed = int(rng.integers(SEED_BOUND))
             if seed not in TEST_WORLD_SEEDS:
                 return seed
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from ipp3d.config import Config, require
+from ipp3d.seeding import GRID_ORCHARD_STREAM, RANDOM_ORCHARD_STREAM, stream
 from ipp3d.world.pose import Pose
 from ipp3d.world.scenario import Scenario, Tree
 from ipp3d.world.voxels import FREE, box_slices, voxel_centre
@@ -71,7 +72,7 @@ class OrchardConfig(Config):
 def random_orchard(seed: int, config: OrchardConfig | None = None) -> Scenario:
     """The test layout: trees at random centres with a minimum spacing."""
     config = config or OrchardConfig()
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+    rng = np.random.default_rng(stream(seed, RANDOM_ORCHARD_STREAM))
     centres: list[np.ndarray] = []
     lo, hi = config.centre_margin, 1.0 - config.centre_margin
     for _ in range(config.max_layout_tries):
@@ -90,7 +91,7 @@ def random_orchard(seed: int, config: OrchardConfig | None = None) -> Scenario:
 def grid_orchard(seed: int, config: OrchardConfig | None = None) -> Scenario:
     """The training layout: a regular array of trees (heights and fruit from the seed)."""
     config = config or OrchardConfig()
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 2]))
+    rng = np.random.default_rng(stream(seed, GRID_ORCHARD_STREAM))
     centres = [np.array((x, y)) for x in config.grid_centres for y in config.grid_centres]
     return _orchard(centres, rng, config, name=f"grid-{seed}")
 

@@ -19,6 +19,7 @@ import dataclasses
 import numpy as np
 
 from ipp3d.config import Config, require
+from ipp3d.seeding import REALISTIC_ORCHARD_STREAM, stream
 from ipp3d.world.generate import DEFAULT_START, OrchardConfig
 from ipp3d.world.pose import Pose
 from ipp3d.world.scenario import Crown, Obstacle, Scenario
@@ -90,7 +91,7 @@ def realistic_orchard(
     then uses the default realistic geometry: this layout is a fixed protocol.
     """
     cfg = config if isinstance(config, RealisticOrchardConfig) else RealisticOrchardConfig()
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 5]))
+    rng = np.random.default_rng(stream(seed, REALISTIC_ORCHARD_STREAM))
     scale = np.asarray(cfg.extent_m, dtype=np.float64)
     crowns: list[Crown] = []
     trunks: list[Obstacle] = []
