@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from ipp3d import io as ipp3d_io
 from ipp3d.cli import common, mission_cmd
 from ipp3d.cli.main import main
 from ipp3d.evaluation.benchmark import Protocol, run_benchmark
@@ -229,7 +230,7 @@ def test_read_only_out_even_where_permissions_are_not_enforced(
     def refuse(*args: object, **kwargs: object) -> None:
         raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
 
-    monkeypatch.setattr(common.tempfile, "mkstemp", refuse)  # the write probe is refused
+    monkeypatch.setattr(ipp3d_io.tempfile, "mkstemp", refuse)  # the write probe is refused
     monkeypatch.setattr(mission_cmd, "run_mission", refuse)
     assert run_cli(["mission", "--budget", str(BUDGET), "--out", str(tmp_path / "o")]) == 2
     assert "cannot write there (Permission denied)" in one_error_line(capsys)

@@ -1,22 +1,29 @@
-"""Atomic file output shared by every layer: text, bytes, JSON and CSV.
+"""File output shared by every layer: atomic writes and checked output locations.
 
 Every result file is written to a temporary file in the target folder and renamed over
 the target, so a reader (or a killed process) never sees a half-written file. The final
 file gets the permissions any new file gets under the user's umask (``0666 & ~umask``),
 not the private ``0600`` of a temporary file, so colleagues and web servers can read
 shared results.
+
+An output folder or file is checked before any work (:func:`prepare_out_dir`,
+:func:`prepare_out_file`), and an OSError while writing outputs becomes a one-line
+:class:`~ipp3d.errors.OutputError` naming the location (:func:`writing_output`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+from ipp3d.errors import OutputError
 
 _NEW_FILE_MODE = 0o666
 """Mode requested for a new regular file before the umask is applied (as ``open`` does)."""
@@ -68,3 +75,85 @@ def write_csv(path: str | Path, columns: Sequence[str], rows: Iterable[dict[str,
     for row in rows:
         writer.writerow({k: row[k] for k in columns})
     atomic_write_text(path, buf.getvalue())
+
+
+# -- output locations ----------------------------------------------------------------------
+WRITE_CHECK_PREFIX = ".ipp3d-write-check-"
+"""Name prefix of the probe file that proves an output folder is writable."""
+SHOWN_PATH_CHARS = 120
+"""Longer paths are shortened in error messages (a too-long name would flood the line)."""
+
+
+def path_exists(path: Path) -> bool:
+    """``path.exists()`` that is False, not an OSError, for a name the system refuses."""
+    try:
+        return path.exists()
+    except OSError:
+        return False
+
+
+def _shown(path: Path) -> str:
+    text = str(path)
+    if len(text) <= SHOWN_PATH_CHARS:
+        return text
+    half = SHOWN_PATH_CHARS // 2
+    return f"{text[:half]}...{text[-half:]}"
+
+
+def _os_reason(exc: OSError) -> str:
+    """A short reason for an OSError, without the path it names."""
+    return exc.strerror or type(exc).__name__
+
+
+def output_error(path: Path, exc: OSError, flag: str = "--out") -> OutputError:
+    """The one-line error for an output path that cannot be written."""
+    if isinstance(exc, FileExistsError | NotADirectoryError):
+        is_file = path_exists(path) and not path.is_dir()
+        why = "it is a file, not a folder" if is_file else "a path above it is a file"
+    else:
+        why = _os_reason(exc)
+    return OutputError(f"{flag} {_shown(path)}: cannot write there ({why})")
+
+
+def _check_writable_dir(path: Path) -> None:
+    """Create folder ``path`` and create/remove a probe file in it (raises OSError)."""
+    path.mkdir(parents=True, exist_ok=True)
+    fd, probe = tempfile.mkstemp(prefix=WRITE_CHECK_PREFIX, dir=path)
+    os.close(fd)
+    Path(probe).unlink()
+
+
+def prepare_out_dir(path: Path, flag: str = "--out") -> Path:
+    """Create the output folder ``path`` and prove it is writable, before any work.
+
+    A probe file is created in the folder and removed again. An existing file at
+    ``path``, a file above it, a read-only folder or a too-long name is a one-line
+    :class:`OutputError`.
+    """
+    path = Path(path)
+    try:
+        _check_writable_dir(path)
+    except OSError as exc:
+        raise output_error(path, exc, flag) from None
+    return path
+
+
+def prepare_out_file(path: Path, flag: str = "--out") -> Path:
+    """Check that the output file ``path`` can be written: its folder is prepared."""
+    path = Path(path)
+    if path_exists(path) and path.is_dir():
+        raise OutputError(f"{flag} {_shown(path)}: is a folder; give a file name")
+    try:
+        _check_writable_dir(path.parent)
+    except OSError as exc:
+        raise output_error(path, exc, flag) from None
+    return path
+
+
+@contextlib.contextmanager
+def writing_output(path: Path, flag: str = "--out") -> Iterator[None]:
+    """Turn an OSError raised while writing outputs under ``path`` into an OutputError."""
+    try:
+        yield
+    except OSError as exc:
+        raise output_error(path, exc, flag) from None

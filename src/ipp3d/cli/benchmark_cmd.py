@@ -15,11 +15,11 @@ from ipp3d.cli.common import (
     load_mission_config_with_budget,
     parse_option_value,
     positive_int,
-    prepare_out_dir,
     seed_int,
 )
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.benchmark import MISSIONS_FILE, Protocol, run_benchmark
+from ipp3d.io import prepare_out_dir
 from ipp3d.ray_connect import connect_ray
 from ipp3d.seeding import TEST_SEED0
 

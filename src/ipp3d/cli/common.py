@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import os
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from ipp3d.config import parse_yaml, yaml_error_line
-from ipp3d.errors import ConfigError, Ipp3dError, OutputError
+from ipp3d.errors import ConfigError, Ipp3dError
 from ipp3d.mission.config import MissionConfig
 from ipp3d.world.generate import OrchardConfig, grid_orchard, random_orchard
 from ipp3d.world.realistic import realistic_orchard
@@ -137,87 +133,6 @@ def parse_option_value(item: str, raw: str) -> Any:
         ) from None
     except ConfigError as exc:
         raise ConfigError(f"planner option {item!r}: {exc}") from None
-
-
-WRITE_CHECK_PREFIX = ".ipp3d-write-check-"
-"""Name prefix of the probe file that proves an output folder is writable."""
-SHOWN_PATH_CHARS = 120
-"""Longer paths are shortened in error messages (a too-long name would flood the line)."""
-
-
-def path_exists(path: Path) -> bool:
-    """``path.exists()`` that is False, not an OSError, for a name the system refuses."""
-    try:
-        return path.exists()
-    except OSError:
-        return False
-
-
-def _shown(path: Path) -> str:
-    text = str(path)
-    if len(text) <= SHOWN_PATH_CHARS:
-        return text
-    half = SHOWN_PATH_CHARS // 2
-    return f"{text[:half]}...{text[-half:]}"
-
-
-def _os_reason(exc: OSError) -> str:
-    """A short reason for an OSError, without the path it names."""
-    return exc.strerror or type(exc).__name__
-
-
-def output_error(path: Path, exc: OSError, flag: str = "--out") -> OutputError:
-    """The one-line error for an output path that cannot be written."""
-    if isinstance(exc, FileExistsError | NotADirectoryError):
-        is_file = path_exists(path) and not path.is_dir()
-        why = "it is a file, not a folder" if is_file else "a path above it is a file"
-    else:
-        why = _os_reason(exc)
-    return OutputError(f"{flag} {_shown(path)}: cannot write there ({why})")
-
-
-def _check_writable_dir(path: Path) -> None:
-    """Create folder ``path`` and create/remove a probe file in it (raises OSError)."""
-    path.mkdir(parents=True, exist_ok=True)
-    fd, probe = tempfile.mkstemp(prefix=WRITE_CHECK_PREFIX, dir=path)
-    os.close(fd)
-    Path(probe).unlink()
-
-
-def prepare_out_dir(path: Path, flag: str = "--out") -> Path:
-    """Create the output folder ``path`` and prove it is writable, before any work.
-
-    A probe file is created in the folder and removed again. An existing file at
-    ``path``, a file above it, a read-only folder or a too-long name is a one-line
-    :class:`OutputError`.
-    """
-    path = Path(path)
-    try:
-        _check_writable_dir(path)
-    except OSError as exc:
-        raise output_error(path, exc, flag) from None
-    return path
-
-
-def prepare_out_file(path: Path, flag: str = "--out") -> Path:
-    """Check that the output file ``path`` can be written: its folder is prepared."""
-    path = Path(path)
-    if path_exists(path) and path.is_dir():
-        raise OutputError(f"{flag} {_shown(path)}: is a folder; give a file name")
-    try:
-        _check_writable_dir(path.parent)
-    except OSError as exc:
-        raise output_error(path, exc, flag) from None
-    return path
-
-
-@contextlib.contextmanager
-def writing_output(path: Path, flag: str = "--out") -> Iterator[None]:
-    """Turn an OSError raised while writing outputs under ``path`` into an OutputError."""
-    try:
-        yield
-    except OSError as exc:
-        raise output_error(path, exc, flag) from None
 
 
 def make_scenario(

@@ -17,15 +17,19 @@ from ipp3d.cli.common import (
     load_mission_config_with_budget,
     make_scenario,
     parse_option_value,
-    path_exists,
-    prepare_out_dir,
     seed_int,
-    writing_output,
 )
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.metrics import UAV_SPEED_M_S, flight_time_s, metric_path_length
 from ipp3d.evaluation.runner import TRAJECTORY_COLUMNS, run_mission
-from ipp3d.io import atomic_write_text, write_csv, write_json
+from ipp3d.io import (
+    atomic_write_text,
+    path_exists,
+    prepare_out_dir,
+    write_csv,
+    write_json,
+    writing_output,
+)
 from ipp3d.mission.mission import Mission
 from ipp3d.planners import available_planners, make_planner
 from ipp3d.world.world import World

@@ -10,10 +10,9 @@ from ipp3d.cli.common import (
     add_config_args,
     load_mission_config,
     make_scenario,
-    prepare_out_file,
     seed_int,
-    writing_output,
 )
+from ipp3d.io import prepare_out_file, writing_output
 from ipp3d.world.world import World
 
 

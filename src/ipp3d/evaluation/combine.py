@@ -13,7 +13,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ipp3d.cli.common import prepare_out_dir, writing_output
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.benchmark import (
     MISSIONS_FILE,
@@ -32,7 +31,13 @@ from ipp3d.evaluation.report import (
     summarise,
     table_row,
 )
-from ipp3d.io import atomic_write_text, write_csv, write_json
+from ipp3d.io import (
+    atomic_write_text,
+    prepare_out_dir,
+    write_csv,
+    write_json,
+    writing_output,
+)
 
 
 def read_folder(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
