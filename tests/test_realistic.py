@@ -19,8 +19,8 @@ from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import MissionConfig
 from ipp3d.planners import make_planner
 from ipp3d.world import Pose, RealisticOrchardConfig, Scenario, World, realistic_orchard
+from ipp3d.world.solids import FACE_OFFSETS, crown_region
 from ipp3d.world.voxels import FREE, OCCUPIED, TARGET, voxel_centre
-from ipp3d.world.world import FACE_OFFSETS, crown_region
 
 CROWN_SCENE = {
     "resolution": 20,

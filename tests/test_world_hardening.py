@@ -18,8 +18,8 @@ from ipp3d.errors import ScenarioError
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.sensing import Camera, SensorConfig
 from ipp3d.world import Pose, Scenario, World, grid_orchard, random_orchard, realistic_orchard
+from ipp3d.world.scenario import buried_target
 from ipp3d.world.voxels import TARGET, voxel_centre
-from ipp3d.world.world import buried_target
 
 RES = 50
 EXAMPLE = {

@@ -23,8 +23,9 @@ from ipp3d.seeding import REALISTIC_ORCHARD_STREAM, stream
 from ipp3d.world.generate import DEFAULT_START, OrchardConfig
 from ipp3d.world.pose import Pose
 from ipp3d.world.scenario import Crown, Obstacle, Scenario
+from ipp3d.world.solids import crown_region, surface_slots
 from ipp3d.world.voxels import FREE, voxel_centre
-from ipp3d.world.world import World, crown_region, surface_slots
+from ipp3d.world.world import World
 
 REALISTIC_BUDGET = 7.5
 """Path budget (unit-cube units) of the paper's realistic-orchard protocol."""

@@ -40,6 +40,8 @@ import yaml
 from ipp3d.errors import ScenarioError
 from ipp3d.io import atomic_write_text
 from ipp3d.world.pose import Pose
+from ipp3d.world.solids import Crown, Obstacle, Tree, region_contains, solid_region
+from ipp3d.world.voxels import voxel_index
 
 MAX_RESOLUTION = 512
 """Largest accepted grid resolution (voxels per axis)."""
@@ -58,50 +60,6 @@ _TOP_KEYS = {
     "metric_scale",
     "crowns",
 }
-
-
-@dataclass(frozen=True)
-class Tree:
-    """A tree: a box with a square footprint of side ``width`` from z = 0 to ``height``."""
-
-    center: tuple[float, float]
-    width: float
-    height: float
-
-    @property
-    def box(self) -> tuple[np.ndarray, np.ndarray]:
-        """The tree's box as ``(min corner, max corner)``."""
-        h = self.width / 2.0
-        cx, cy = self.center
-        return np.array((cx - h, cy - h, 0.0)), np.array((cx + h, cy + h, self.height))
-
-
-@dataclass(frozen=True)
-class Obstacle:
-    """An axis-aligned box obstacle."""
-
-    min: tuple[float, float, float]
-    max: tuple[float, float, float]
-
-    @property
-    def box(self) -> tuple[np.ndarray, np.ndarray]:
-        """The box as ``(min corner, max corner)``."""
-        return np.array(self.min, dtype=float), np.array(self.max, dtype=float)
-
-
-@dataclass(frozen=True)
-class Crown:
-    """An ellipsoidal tree crown: axis-aligned semi-axes ``radii`` around ``center``."""
-
-    center: tuple[float, float, float]
-    radii: tuple[float, float, float]
-
-    @property
-    def box(self) -> tuple[np.ndarray, np.ndarray]:
-        """The crown's bounding box as ``(min corner, max corner)``."""
-        c = np.array(self.center, dtype=float)
-        r = np.array(self.radii, dtype=float)
-        return c - r, c + r
 
 
 @dataclass(frozen=True, eq=False)
@@ -304,9 +262,6 @@ class Scenario:
                 raise ScenarioError(
                     f"{source}: crowns[{i}] centre {list(c.center)} lies outside [0, 1]^3"
                 )
-        # imported here: the world module builds on this one
-        from ipp3d.world.world import buried_message, buried_target
-
         found = buried_target(self)
         if found is not None:
             raise ScenarioError(f"{source}: {buried_message(self, *found)}")
@@ -315,6 +270,46 @@ class Scenario:
     def voxel_size(self) -> float:
         """Edge length of one voxel."""
         return 1.0 / self.resolution
+
+
+_NO_OWNER = -1
+"""Owner code of a target voxel outside every solid."""
+
+
+def buried_target(scenario: Scenario) -> tuple[int, str] | None:
+    """The first target whose voxel lies in a tree, obstacle or crown, and that solid.
+
+    Returns ``(target index, "trees[j]" | "obstacles[j]" | "crowns[j]")`` or ``None``. Such
+    a target could never be seen (rays stop at the solid's surface), so scenarios holding
+    one are refused. Uses the same rasterisation as :class:`~ipp3d.world.world.World`,
+    solid by solid over the target voxels only (no full grid).
+    """
+    if len(scenario.targets) == 0:
+        return None
+    res = scenario.resolution
+    voxels = voxel_index(scenario.targets, res)
+    owner = np.full(len(voxels), _NO_OWNER, dtype=np.int64)
+    names: list[str] = []
+    solids: list[tuple[str, tuple[Tree | Obstacle | Crown, ...]]] = [
+        ("trees", scenario.trees),
+        ("obstacles", scenario.obstacles),
+        ("crowns", scenario.crowns),
+    ]
+    for field_name, group in solids:
+        for j, solid in enumerate(group):
+            inside = region_contains(solid_region(solid, res), voxels)
+            owner[inside & (owner == _NO_OWNER)] = len(names)
+            names.append(f"{field_name}[{j}]")
+    hit = np.flatnonzero(owner != _NO_OWNER)
+    if not hit.size:
+        return None
+    return int(hit[0]), names[int(owner[hit[0]])]
+
+
+def buried_message(scenario: Scenario, i: int, solid: str) -> str:
+    """The one-line error for target ``i`` inside ``solid`` (see :func:`buried_target`)."""
+    p = [float(v) for v in scenario.targets[i]]
+    return f"targets[{i}] {p} lies inside {solid}, where no camera can see it"
 
 
 def _number(value: Any, where: str) -> float:
