@@ -9,9 +9,9 @@ from pathlib import Path
 from typing import Any
 
 from ipp3d.cli.common import (
-    SCENARIOS,
     add_budget_arg,
     add_config_args,
+    add_scenario_arg,
     load_mission_config_with_budget,
     parse_option_value,
     positive_int,
@@ -50,7 +50,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "mission failed; one folder runs one benchmark at a time.",
     )
     p.add_argument("--planners", required=True, help="comma-separated planner names")
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
+    add_scenario_arg(p)
     p.add_argument("--worlds", type=positive_int, required=True)
     p.add_argument("--trials", type=positive_int, required=True)
     add_budget_arg(p)

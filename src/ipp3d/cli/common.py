@@ -10,20 +10,10 @@ from typing import Any
 import yaml
 
 from ipp3d.config import parse_yaml, yaml_error_line
-from ipp3d.errors import ConfigError, Ipp3dError
+from ipp3d.errors import ConfigError
 from ipp3d.mission.config import MissionConfig
-from ipp3d.world.generate import OrchardConfig, grid_orchard, random_orchard
-from ipp3d.world.realistic import realistic_orchard
+from ipp3d.world.families import available_families, make_scenario
 from ipp3d.world.scenario import Scenario
-
-SCENARIOS = {
-    "random": random_orchard,
-    "grid": grid_orchard,
-    "realistic-orchard": realistic_orchard,
-}
-"""Generated scenario families selectable with ``--scenario``. ``realistic-orchard`` is the
-paper's Sec. IV-E orchard (its own fixed geometry; the protocol flies it with
-``--budget 7.5``, :data:`~ipp3d.world.realistic.REALISTIC_BUDGET`)."""
 
 
 def positive_float(text: str) -> float:
@@ -135,21 +125,23 @@ def parse_option_value(item: str, raw: str) -> Any:
         raise ConfigError(f"planner option {item!r}: {exc}") from None
 
 
-def make_scenario(
-    name: str, seed: int, orchard: OrchardConfig, scenario_file: Path | None = None
+def add_scenario_arg(p: argparse.ArgumentParser) -> None:
+    """``--scenario``: the name of a registered world family (default ``random``).
+
+    ``realistic-orchard`` is the paper's Sec. IV-E orchard; its protocol flies it with
+    ``--budget 7.5`` (:data:`~ipp3d.world.realistic.REALISTIC_BUDGET`).
+    """
+    p.add_argument("--scenario", choices=sorted(available_families()), default="random")
+
+
+def load_scenario(
+    family: str, seed: int, config: MissionConfig, scenario_file: Path | None = None
 ) -> Scenario:
-    """A scenario from a file, or generated from a family name and a seed."""
+    """The scenario of ``scenario_file``, or world family ``family``'s for ``seed``.
+
+    A generated world takes its family's config from ``config``
+    (:meth:`MissionConfig.world_config`).
+    """
     if scenario_file is not None:
         return Scenario.load(scenario_file)
-    try:
-        generate = SCENARIOS[name]
-    except KeyError:
-        raise ConfigError(
-            f"unknown scenario {name!r} (available: {', '.join(SCENARIOS)})"
-        ) from None
-    try:
-        return generate(seed, orchard)
-    except ValueError as exc:
-        if isinstance(exc, Ipp3dError):
-            raise
-        raise ConfigError(str(exc)) from None
+    return make_scenario(family, seed, config.world_config(family))

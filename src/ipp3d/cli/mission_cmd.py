@@ -11,11 +11,11 @@ import yaml
 from tqdm import tqdm
 
 from ipp3d.cli.common import (
-    SCENARIOS,
     add_budget_arg,
     add_config_args,
+    add_scenario_arg,
     load_mission_config_with_budget,
-    make_scenario,
+    load_scenario,
     parse_option_value,
     seed_int,
 )
@@ -50,7 +50,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the command."""
     p = sub.add_parser("mission", help="run one mission and write its outputs")
     p.add_argument("--planner", default="greedy", help=f"one of: {', '.join(available_planners())}")
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
+    add_scenario_arg(p)
     p.add_argument("--seed", type=seed_int, default=0, help="fixes the world and the mission")
     add_budget_arg(p)
     p.add_argument(
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--checkpoint is only used by --planner rl")
         options["checkpoint"] = str(args.checkpoint)
     planner = make_planner(args.planner, options)
-    scenario = make_scenario(args.scenario, args.seed, config.orchard, args.scenario_file)
+    scenario = load_scenario(args.scenario, args.seed, config, args.scenario_file)
     world = World(scenario)
     scenario_label = f"file:{args.scenario_file}" if args.scenario_file else args.scenario
     out: Path = args.out

@@ -6,10 +6,10 @@ import argparse
 from pathlib import Path
 
 from ipp3d.cli.common import (
-    SCENARIOS,
     add_config_args,
+    add_scenario_arg,
     load_mission_config,
-    make_scenario,
+    load_scenario,
     seed_int,
 )
 from ipp3d.io import prepare_out_file, writing_output
@@ -19,7 +19,7 @@ from ipp3d.world.world import World
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the command."""
     p = sub.add_parser("world", help="export a generated scenario file")
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="random")
+    add_scenario_arg(p)
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", type=Path, required=True, help="file ending in .json or .yaml")
     add_config_args(p)
@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Generate, validate and save."""
     config = load_mission_config(args)
-    scenario = make_scenario(args.scenario, args.seed, config.orchard)
+    scenario = load_scenario(args.scenario, args.seed, config)
     World(scenario)
     prepare_out_file(args.out)
     with writing_output(args.out):

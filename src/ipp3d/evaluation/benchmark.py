@@ -41,6 +41,7 @@ from ipp3d.mission.config import MissionConfig
 from ipp3d.planners.base import make_planner, planner_class
 from ipp3d.ray_connect import connect_ray
 from ipp3d.seeding import TEST_SEED0
+from ipp3d.world.families import make_scenario
 
 try:
     import fcntl
@@ -125,6 +126,7 @@ class Protocol:
             raise ConfigError(f"--budget must be a finite number > 0, got {self.budget}")
         if self.seed0 < 0:
             raise ConfigError("--seed0 must be >= 0")
+        self.config.world_config(self.scenario)  # an unknown or misconfigured family fails now
 
     def validate_planners(self) -> None:
         """Build each planner once so bad options fail before any mission runs."""
@@ -190,7 +192,6 @@ def discovery_curve(trajectory: list[dict[str, float]], grid: np.ndarray) -> lis
 
 def run_spec(spec: MissionSpec, grid: tuple[float, ...]) -> dict[str, Any]:
     """Run one mission; failures become a row with an ``error`` field, never an exception."""
-    from ipp3d.cli.common import make_scenario
     from ipp3d.evaluation.runner import run_mission
     from ipp3d.world.world import World
 
@@ -202,7 +203,8 @@ def run_spec(spec: MissionSpec, grid: tuple[float, ...]) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         config = MissionConfig.from_dict(spec.config)
-        world = World(make_scenario(spec.scenario, spec.world_seed, config.orchard))
+        scenario = make_scenario(spec.scenario, spec.world_seed, config.world_config(spec.scenario))
+        world = World(scenario)
         planner = _cached_planner(spec.planner, json.dumps(spec.planner_options, sort_keys=True))
         result = run_mission(world, planner, config, seed=(spec.world_seed, spec.trial))
         s = result.summary()

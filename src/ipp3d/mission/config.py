@@ -6,9 +6,11 @@ import dataclasses
 
 from ipp3d.belief.gp import GPConfig
 from ipp3d.config import Config, require
+from ipp3d.errors import ConfigError
 from ipp3d.graph.dynamic_graph import GraphConfig
 from ipp3d.mission.reward import MAX_WORKSPACE_ACTIONS, RewardConfig
 from ipp3d.sensing.camera import SensorConfig
+from ipp3d.world.families import world_family
 from ipp3d.world.generate import OrchardConfig
 
 
@@ -28,6 +30,7 @@ class MissionConfig(Config):
     initial_scan: bool = True
     """Take one observation in every yaw at the start (a 360-degree scan)."""
     orchard: OrchardConfig = dataclasses.field(default_factory=OrchardConfig)
+    """Layout of the generated ``random`` and ``grid`` worlds (see :meth:`world_config`)."""
     sensor: SensorConfig = dataclasses.field(default_factory=SensorConfig)
     gp: GPConfig = dataclasses.field(default_factory=GPConfig)
     graph: GraphConfig = dataclasses.field(default_factory=GraphConfig)
@@ -44,3 +47,23 @@ class MissionConfig(Config):
                 f"reward.workspace_grid: the workspace trace set has workspace_grid^3 * "
                 f"len(graph.yaws) = {n_actions} actions, at most {MAX_WORKSPACE_ACTIONS}",
             )
+
+    def world_config(self, family: str) -> Config | None:
+        """The config that world family ``family`` is generated with.
+
+        ``orchard`` configures the families that take an :class:`OrchardConfig`
+        (``random``, ``grid``). A family with a config class of its own
+        (``realistic-orchard``) gets None, its defaults; an ``orchard`` changed from the
+        defaults is then a ConfigError, as that family would ignore it. An unknown
+        family is a ConfigError listing the known ones.
+        """
+        config_class = world_family(family).config_class
+        if isinstance(self.orchard, config_class):
+            return self.orchard
+        if self.orchard != OrchardConfig():
+            raise ConfigError(
+                f"orchard: the {family!r} world family is configured by a "
+                f"{config_class.__name__} of its own and ignores the orchard settings; "
+                "leave them at their defaults"
+            )
+        return None

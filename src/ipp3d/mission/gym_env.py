@@ -9,7 +9,7 @@ Importing this module registers ``ipp3d/DynamicGraphIPP-v0``::
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -20,7 +20,7 @@ from ipp3d.graph.features import FEATURE_BOUND, N_NODE_FEATURES, node_features
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.seeding import SEED_BOUND
-from ipp3d.world.generate import grid_orchard, random_orchard
+from ipp3d.world.families import make_scenario
 from ipp3d.world.scenario import Scenario
 from ipp3d.world.world import World
 
@@ -54,8 +54,10 @@ class DynamicGraphIPPEnv(gym.Env):
     An illegal action changes nothing, gives reward 0 and sets ``info["illegal_action"]``.
 
     ## Arguments
-    ``scenario`` ("grid" training layout or "random" test layout), ``config``
-    (:class:`MissionConfig`), ``budget_range`` (low, high), ``world_seed``,
+    ``scenario`` (a world family of :func:`~ipp3d.world.families.available_families`:
+    "grid" is the training layout, "random" the test layout), ``config``
+    (:class:`MissionConfig`; the family's own config comes from
+    :meth:`~MissionConfig.world_config`), ``budget_range`` (low, high), ``world_seed``,
     ``scenario_file``.
     """
 
@@ -63,19 +65,18 @@ class DynamicGraphIPPEnv(gym.Env):
 
     def __init__(
         self,
-        scenario: Literal["grid", "random"] = "grid",
+        scenario: str = "grid",
         config: MissionConfig | None = None,
         budget_range: tuple[float, float] = (7.0, 9.0),
         world_seed: int | None = None,
         scenario_file: str | None = None,
     ) -> None:
-        if scenario not in ("grid", "random"):
-            raise ConfigError(f"scenario must be 'grid' or 'random', got {scenario!r}")
         lo, hi = budget_range
         if not 0 < lo <= hi <= MAX_BUDGET:
             raise ConfigError(f"budget_range must satisfy 0 < low <= high, got {budget_range}")
         self.scenario = scenario
         self.config = config or MissionConfig()
+        self._world_config = self.config.world_config(scenario)  # unknown families fail here
         self.budget_range = (float(lo), float(hi))
         self.world_seed = world_seed
         self._fixed_world = World(Scenario.load(scenario_file)) if scenario_file else None
@@ -103,8 +104,7 @@ class DynamicGraphIPPEnv(gym.Env):
             if self.world_seed is not None
             else int(self.np_random.integers(SEED_BOUND))
         )
-        make = grid_orchard if self.scenario == "grid" else random_orchard
-        return World(make(seed, self.config.orchard))
+        return World(make_scenario(self.scenario, seed, self._world_config))
 
     def _obs(self) -> dict[str, np.ndarray]:
         m = self.mission

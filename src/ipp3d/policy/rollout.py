@@ -23,7 +23,7 @@ from ipp3d.mission.mission import Mission
 from ipp3d.policy.inputs import Observation, observe
 from ipp3d.policy.network import AttentionPolicy, PolicyInput
 from ipp3d.seeding import EPISODE_STREAM, SEED_BOUND, TEST_WORLD_SEEDS, stream
-from ipp3d.world.generate import grid_orchard, random_orchard
+from ipp3d.world.families import make_scenario
 from ipp3d.world.world import World
 
 
@@ -94,8 +94,9 @@ class MissionEnv:
     def reset(self, seed: np.random.SeedSequence) -> Observation:
         world_ss, mission_ss = seed.spawn(2)
         rng = np.random.default_rng(world_ss)
-        make = grid_orchard if self.episode.layout == "grid" else random_orchard
-        world = World(make(self.world_seed(rng), self.mission_config.orchard))
+        layout = self.episode.layout
+        world_config = self.mission_config.world_config(layout)
+        world = World(make_scenario(layout, self.world_seed(rng), world_config))
         budget = float(rng.uniform(self.episode.budget_low, self.episode.budget_high))
         self.mission = Mission(world, self.mission_config, seed=mission_ss, budget=budget)
         self._parts = {"exploration": 0.0, "targets": 0.0}

@@ -19,8 +19,9 @@ import dataclasses
 import numpy as np
 
 from ipp3d.config import Config, require
+from ipp3d.errors import ConfigError
 from ipp3d.seeding import REALISTIC_ORCHARD_STREAM, stream
-from ipp3d.world.generate import DEFAULT_START, OrchardConfig
+from ipp3d.world.generate import DEFAULT_START
 from ipp3d.world.pose import Pose
 from ipp3d.world.scenario import Crown, Obstacle, Scenario
 from ipp3d.world.solids import crown_region, surface_slots
@@ -83,15 +84,18 @@ class RealisticOrchardConfig(Config):
         require(top <= 1.0, "the tallest possible tree must fit under extent_m[2]")
 
 
-def realistic_orchard(
-    seed: int, config: RealisticOrchardConfig | OrchardConfig | None = None
-) -> Scenario:
+def realistic_orchard(seed: int, config: RealisticOrchardConfig | None = None) -> Scenario:
     """The realistic orchard for ``seed`` (tree jitter and apples from the seed).
 
-    Accepts the random-orchard :class:`OrchardConfig` too (what ``--scenario`` passes) and
-    then uses the default realistic geometry: this layout is a fixed protocol.
+    Only a :class:`RealisticOrchardConfig` configures it; any other config (the random
+    and grid layouts' :class:`~ipp3d.world.generate.OrchardConfig`) is a ConfigError.
     """
-    cfg = config if isinstance(config, RealisticOrchardConfig) else RealisticOrchardConfig()
+    cfg = RealisticOrchardConfig() if config is None else config
+    if not isinstance(cfg, RealisticOrchardConfig):
+        raise ConfigError(
+            f"realistic_orchard is configured by a RealisticOrchardConfig, got a "
+            f"{type(cfg).__name__}"
+        )
     rng = np.random.default_rng(stream(seed, REALISTIC_ORCHARD_STREAM))
     scale = np.asarray(cfg.extent_m, dtype=np.float64)
     crowns: list[Crown] = []
