@@ -17,7 +17,8 @@ import pytest
 
 from ipp3d.cli.main import main
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import MISSION_COLUMNS, TIMING_COLUMNS, Protocol, run_benchmark
+from ipp3d.evaluation.benchmark import run_benchmark
+from ipp3d.evaluation.folder import MISSION_COLUMNS, TIMING_COLUMNS, Protocol
 from ipp3d.mission import MissionConfig, mission
 from ipp3d.planners.base import Planner, register, unregister
 

@@ -16,7 +16,7 @@ import pytest
 
 from ipp3d.cli.main import main
 from ipp3d.errors import ConfigError, OutputError
-from ipp3d.evaluation.benchmark import (
+from ipp3d.evaluation.folder import (
     LOCK_FILE,
     MISSION_COLUMNS,
     curve_grid,

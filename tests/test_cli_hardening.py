@@ -14,7 +14,8 @@ import pytest
 from ipp3d import io as ipp3d_io
 from ipp3d.cli import common, mission_cmd
 from ipp3d.cli.main import main
-from ipp3d.evaluation.benchmark import Protocol, run_benchmark
+from ipp3d.evaluation.benchmark import run_benchmark
+from ipp3d.evaluation.folder import Protocol
 
 LONG_NAME = "n" * 300
 """A path component longer than any file system allows (255 bytes)."""

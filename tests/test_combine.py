@@ -9,8 +9,9 @@ import pytest
 
 from ipp3d.cli.main import main
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import Protocol, run_benchmark
+from ipp3d.evaluation.benchmark import run_benchmark
 from ipp3d.evaluation.combine import combine
+from ipp3d.evaluation.folder import Protocol
 
 BUDGET = 0.8
 

@@ -18,7 +18,8 @@ from ipp3d.cli.common import (
     seed_int,
 )
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import MISSIONS_FILE, Protocol, run_benchmark
+from ipp3d.evaluation.benchmark import run_benchmark
+from ipp3d.evaluation.folder import MISSIONS_FILE, Protocol
 from ipp3d.io import prepare_out_dir
 from ipp3d.ray_connect import connect_ray
 from ipp3d.seeding import TEST_SEED0

@@ -1,31 +1,26 @@
 """Benchmark protocols: many missions, run locally or on a Ray cluster, resumable.
 
-A protocol is a set of planners x test worlds x trials at one budget. World ``w`` of the
-protocol is the scenario family's world with seed ``seed0 + w`` (1000 onwards by default,
+A protocol (:class:`~ipp3d.evaluation.folder.Protocol`) is a set of planners x test
+worlds x trials at one budget. World ``w`` of the protocol is the scenario family's
+world with seed ``seed0 + w`` (:data:`~ipp3d.seeding.TEST_SEED0` onwards by default,
 never a training seed); trial ``t`` seeds the planner's own randomness and the graph
 sampling through the mission seed ``(world_seed, t)``.
 
-Each finished mission is appended to ``missions.csv`` as one line, flushed and synced, so
-a run killed at any moment loses at most the missions in flight (a partial last line is
-dropped on resume) and never duplicates one. Re-running in the same folder skips the
-missions already there; a row that does not parse (edited by hand, say) is dropped with a
-warning and its mission runs again. One benchmark at a time holds a folder: a second one
-started in it fails at once.
+Each finished mission is appended to the folder's ``missions.csv`` as it finishes (the
+folder format, durable appends and the lock are :mod:`ipp3d.evaluation.folder`'s), so a
+killed run loses at most the missions in flight and never duplicates one. Re-running in
+the same folder skips the missions already there; a row that does not parse is dropped
+with a warning and its mission runs again. One benchmark at a time holds a folder: a
+second one started in it fails at once.
 """
 
 from __future__ import annotations
 
-import contextlib
-import csv
-import dataclasses
 import functools
-import io
 import json
-import math
 import os
-import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
@@ -35,144 +30,22 @@ from typing import Any
 import numpy as np
 
 from ipp3d._parent_watch import exit_with_parent
-from ipp3d.errors import ConfigError, OutputError
-from ipp3d.io import atomic_write_text
+from ipp3d.evaluation.folder import (
+    MISSION_COLUMNS,
+    MissionSpec,
+    Protocol,
+    folder_lock,
+    open_folder,
+    select_rows,
+)
+from ipp3d.evaluation.report import write_reports
 from ipp3d.mission.config import MissionConfig
-from ipp3d.planners.base import make_planner, planner_class
+from ipp3d.planners.base import make_planner
 from ipp3d.ray_connect import connect_ray
-from ipp3d.seeding import TEST_SEED0
 from ipp3d.world.families import make_scenario
 
-try:
-    import fcntl
-except ImportError:  # not POSIX: folders are not locked
-    fcntl = None  # type: ignore[assignment]
-
-CURVE_STEP = 0.25
-"""Spacing of the budget grid of the discovery curves."""
-MISSION_COLUMNS = (
-    "planner",
-    "world_seed",
-    "trial",
-    "discovered_pct",
-    "targets_found",
-    "targets_total",
-    "budget_used",
-    "steps",
-    "collisions",
-    "replan_ms_mean",
-    "wall_s",
-    "error",
-    "curve",
-)
-TIMING_COLUMNS = ("replan_ms_mean", "wall_s")
-"""Columns that legitimately differ between runs of the same mission."""
 MAX_CRASHES = 2
 """A mission that kills its worker this many times is recorded as an error."""
-PROTOCOL_FILE = "protocol.json"
-MISSIONS_FILE = "missions.csv"
-LOCK_FILE = ".lock"
-"""Held (``flock``) by the benchmark running in a folder; released when it exits or dies."""
-SHARED_FIELDS = ("scenario", "budget", "seed0", "config")
-"""Protocol fields every ``protocol.json`` records besides ``planners``."""
-_INT_COLUMNS = ("targets_found", "targets_total", "steps", "collisions")
-_FLOAT_COLUMNS = ("discovered_pct", "budget_used", "replan_ms_mean", "wall_s")
-
-
-@dataclasses.dataclass(frozen=True)
-class MissionSpec:
-    """One mission of a protocol: everything a worker needs to run it."""
-
-    planner: str
-    world_seed: int
-    trial: int
-    scenario: str
-    budget: float
-    config: dict[str, Any]
-    planner_options: dict[str, Any]
-
-    @property
-    def key(self) -> tuple[str, int, int]:
-        """Identity of the mission inside a benchmark folder."""
-        return (self.planner, self.world_seed, self.trial)
-
-
-@dataclasses.dataclass(frozen=True)
-class Protocol:
-    """What a benchmark folder measures; fixed once its first mission is written."""
-
-    planners: tuple[str, ...]
-    scenario: str
-    worlds: int
-    trials: int
-    budget: float
-    seed0: int = TEST_SEED0
-    config: MissionConfig = dataclasses.field(default_factory=MissionConfig)
-    planner_options: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if not self.planners:
-            raise ConfigError("--planners: give at least one planner name")
-        if len(set(self.planners)) != len(self.planners):
-            raise ConfigError("--planners: a planner is listed twice")
-        for name in self.planners:
-            planner_class(name)  # unknown names raise ConfigError listing the known ones
-        for name in self.planner_options:
-            if name not in self.planners:
-                raise ConfigError(f"planner option for {name!r}, which is not benchmarked")
-        if self.worlds < 1 or self.trials < 1:
-            raise ConfigError("--worlds and --trials must be >= 1")
-        if not (math.isfinite(self.budget) and self.budget > 0):
-            raise ConfigError(f"--budget must be a finite number > 0, got {self.budget}")
-        if self.seed0 < 0:
-            raise ConfigError("--seed0 must be >= 0")
-        self.config.world_config(self.scenario)  # an unknown or misconfigured family fails now
-
-    def validate_planners(self) -> None:
-        """Build each planner once so bad options fail before any mission runs."""
-        for name in self.planners:
-            make_planner(name, self.planner_options.get(name, {}))
-
-    def fingerprint(self) -> dict[str, Any]:
-        """What a folder records: shared fields must match on resume; planners may be added.
-
-        ``planners`` maps each planner ever run in the folder to its options, so a
-        planner's missions are never mixed across different settings.
-        """
-        return {
-            "scenario": self.scenario,
-            "budget": self.budget,
-            "seed0": self.seed0,
-            "config": self.config.replace(budget=self.budget).to_dict(),
-            "planners": {name: dict(self.planner_options.get(name, {})) for name in self.planners},
-        }
-
-    def specs(self) -> Iterator[MissionSpec]:
-        """All missions, world-major so early results cover every planner."""
-        cfg = self.config.replace(budget=self.budget).to_dict()
-        for w in range(self.worlds):
-            for t in range(self.trials):
-                for name in self.planners:
-                    yield MissionSpec(
-                        name,
-                        self.seed0 + w,
-                        t,
-                        self.scenario,
-                        self.budget,
-                        cfg,
-                        dict(self.planner_options.get(name, {})),
-                    )
-
-    def curve_grid(self) -> np.ndarray:
-        """Budget values at which discovery curves are sampled."""
-        return curve_grid(self.budget)
-
-
-def curve_grid(budget: float) -> np.ndarray:
-    """Budget values at which discovery curves are sampled: every CURVE_STEP, and the end."""
-    n = math.floor(budget / CURVE_STEP + 1e-9)
-    grid = np.arange(n + 1) * CURVE_STEP
-    return grid if math.isclose(grid[-1], budget) else np.append(grid, budget)
 
 
 # -- one mission (runs in a worker) -------------------------------------------------------
@@ -256,186 +129,6 @@ def warm_up() -> None:
     mission.step(int(np.flatnonzero(mission.graph.legal)[0]))
 
 
-# -- the folder format -------------------------------------------------------------------
-def read_protocol_file(path: Path) -> dict[str, Any]:
-    """A folder's ``protocol.json``, checked for the fields every benchmark records."""
-    try:
-        stored = json.loads(path.read_text())
-        dict(stored["planners"])
-        missing = [k for k in SHARED_FIELDS if k not in stored]
-        if not missing:
-            float(stored["budget"])
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError, UnicodeDecodeError):
-        raise ConfigError(f"{path}: corrupt protocol file") from None
-    if missing:
-        raise ConfigError(f"{path}: corrupt protocol file (no {', '.join(missing)})")
-    return stored
-
-
-def _is_int(text: str) -> bool:
-    try:
-        int(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _is_finite(text: str) -> bool:
-    try:
-        return math.isfinite(float(text))
-    except ValueError:
-        return False
-
-
-def row_problem(row: dict[str, str], curve_points: int) -> str | None:
-    """Why ``row`` of ``missions.csv`` is unusable, or None if every field parses.
-
-    A failed mission (non-empty ``error``) only needs its identity; a finished one needs
-    its numbers and a discovery curve of ``curve_points`` values.
-    """
-    if not row["planner"]:
-        return "no planner"
-    for col in ("world_seed", "trial"):
-        if not _is_int(row[col]) or int(row[col]) < 0:
-            return f"{col} {row[col]!r} is not an integer >= 0"
-    if row["error"]:
-        return None
-    for col in _INT_COLUMNS:
-        if not _is_int(row[col]):
-            return f"{col} {row[col]!r} is not an integer"
-    for col in _FLOAT_COLUMNS:
-        if not _is_finite(row[col]):
-            return f"{col} {row[col]!r} is not a number"
-    curve = row["curve"].split(";")
-    if len(curve) != curve_points or not all(_is_finite(v) for v in curve):
-        return f"curve is not {curve_points} numbers"
-    return None
-
-
-@dataclasses.dataclass(frozen=True)
-class MissionRows:
-    """What :func:`read_missions` found in a ``missions.csv``."""
-
-    rows: list[dict[str, str]]
-    """The usable rows, first occurrence of each mission, in file order."""
-    lines: list[str]
-    """The header and the lines of ``rows``, as in the file."""
-    dropped: list[tuple[int, str]]
-    """Line number (the header is line 1) and reason of each unusable row."""
-    clean: bool
-    """The file holds exactly ``lines``: no partial last line, bad row or duplicate."""
-
-
-def read_missions(path: Path, curve_points: int) -> MissionRows:
-    """Read and check ``missions.csv``; ``curve_points``: length of every discovery curve.
-
-    Text after the last newline is a write in progress (or cut by a kill) and is ignored;
-    a row that does not parse is listed in ``dropped``; a repeated mission keeps its
-    first row.
-    """
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a missions.csv written by ipp3d benchmark") from None
-    lines = text.split("\n")
-    complete, tail = lines[:-1], lines[-1]
-    if not complete or complete[0].split(",") != list(MISSION_COLUMNS):
-        raise ConfigError(f"{path}: not a missions.csv written by ipp3d benchmark")
-    rows: list[dict[str, str]] = []
-    good = [complete[0]]
-    dropped: list[tuple[int, str]] = []
-    seen: set[tuple[str, int, int]] = set()
-    for number, line in enumerate(complete[1:], start=2):
-        try:
-            parsed = next(csv.reader([line], strict=True), [])
-        except csv.Error as exc:
-            dropped.append((number, f"not CSV: {exc}"))
-            continue
-        if len(parsed) != len(MISSION_COLUMNS):
-            dropped.append((number, f"{len(parsed)} fields instead of {len(MISSION_COLUMNS)}"))
-            continue
-        row = dict(zip(MISSION_COLUMNS, parsed, strict=True))
-        problem = row_problem(row, curve_points)
-        if problem is not None:
-            dropped.append((number, problem))
-            continue
-        key = (row["planner"], int(row["world_seed"]), int(row["trial"]))
-        if key in seen:
-            continue
-        seen.add(key)
-        rows.append(row)
-        good.append(line)
-    return MissionRows(rows, good, dropped, clean=not tail and len(good) == len(complete))
-
-
-def warn_dropped(path: Path, found: MissionRows, consequence: str) -> None:
-    """One warning line on stderr per unusable row of ``path``."""
-    for number, reason in found.dropped:
-        sys.stderr.write(
-            f"warning: {path}: line {number} is not a valid mission row ({reason}); {consequence}\n"
-        )
-
-
-class MissionLog:
-    """Append-only ``missions.csv`` that survives being killed mid-write."""
-
-    def __init__(self, path: Path, curve_points: int) -> None:
-        self.path = path
-        self.curve_points = curve_points
-        self.rows: list[dict[str, str]] = []
-        if path.exists():
-            self._recover()
-        else:
-            atomic_write_text(path, ",".join(MISSION_COLUMNS) + "\n")
-
-    def _recover(self) -> None:
-        """Keep the usable rows; rewrite the file without a partial line or bad rows."""
-        found = read_missions(self.path, self.curve_points)
-        warn_dropped(self.path, found, "dropped, the mission runs again")
-        self.rows = found.rows
-        if not found.clean:
-            atomic_write_text(self.path, "\n".join(found.lines) + "\n")
-
-    def done_keys(self) -> set[tuple[str, int, int]]:
-        """Missions already recorded."""
-        return {(r["planner"], int(r["world_seed"]), int(r["trial"])) for r in self.rows}
-
-    def append(self, row: dict[str, Any]) -> None:
-        """Write one row durably."""
-        buf = io.StringIO()
-        csv.DictWriter(buf, fieldnames=list(MISSION_COLUMNS), lineterminator="\n").writerow(
-            {k: row.get(k, "") for k in MISSION_COLUMNS}
-        )
-        with self.path.open("a") as fh:
-            fh.write(buf.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        self.rows.append({k: str(row.get(k, "")) for k in MISSION_COLUMNS})
-
-
-@contextlib.contextmanager
-def folder_lock(out: Path) -> Iterator[None]:
-    """Hold ``out``'s lock file while the block runs; another holder is an OutputError.
-
-    The lock is an ``flock`` on :data:`LOCK_FILE`, so the operating system releases it
-    when the process exits, however it dies.
-    """
-    if fcntl is None:
-        yield
-        return
-    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise OutputError(
-                f"another benchmark is running in {out}; wait for it or use another --out"
-            ) from None
-        yield
-    finally:
-        os.close(fd)
-
-
 # -- execution backends ------------------------------------------------------------------
 OnRow = Callable[[dict[str, Any]], None]
 
@@ -515,32 +208,6 @@ def _ray_task(spec: MissionSpec, grid: tuple[float, ...]) -> dict[str, Any]:
 
 
 # -- the whole benchmark -----------------------------------------------------------------
-def prepare_folder(protocol: Protocol, out: Path) -> MissionLog:
-    """Reopen (or start) a benchmark folder, refusing a different protocol."""
-    proto_path = out / PROTOCOL_FILE
-    fingerprint = json.loads(json.dumps(protocol.fingerprint()))  # as stored: plain JSON
-    if proto_path.exists():
-        stored = read_protocol_file(proto_path)
-        stored_planners = dict(stored["planners"])
-        diff = sorted(k for k in fingerprint if k != "planners" and stored.get(k) != fingerprint[k])
-        diff += [
-            f"{name} options"
-            for name, opts in fingerprint["planners"].items()
-            if name in stored_planners and stored_planners[name] != opts
-        ]
-        if diff:
-            raise ConfigError(
-                f"{out} holds a benchmark with a different protocol ({', '.join(diff)} differ); "
-                "use another --out folder"
-            )
-        if set(fingerprint["planners"]) - set(stored_planners):
-            fingerprint["planners"] = {**stored_planners, **fingerprint["planners"]}
-            atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
-    else:
-        atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
-    return MissionLog(out / MISSIONS_FILE, len(protocol.curve_grid()))
-
-
 def run_benchmark(
     protocol: Protocol,
     out: Path,
@@ -562,9 +229,7 @@ def _run_locked(
 ) -> list[dict[str, str]]:
     from tqdm import tqdm
 
-    from ipp3d.evaluation.report import write_reports
-
-    log = prepare_folder(protocol, out)
+    log = open_folder(protocol, out)
     done = log.done_keys()
     todo = [s for s in protocol.specs() if s.key not in done]
     total = protocol.worlds * protocol.trials * len(protocol.planners)
@@ -597,9 +262,3 @@ def _run_locked(
     rows = select_rows(log.rows, protocol)
     write_reports(protocol, rows, out)
     return rows
-
-
-def select_rows(rows: list[dict[str, str]], protocol: Protocol) -> list[dict[str, str]]:
-    """The rows of ``missions.csv`` that belong to this protocol's planners/worlds/trials."""
-    wanted = {s.key for s in protocol.specs()}
-    return [r for r in rows if (r["planner"], int(r["world_seed"]), int(r["trial"])) in wanted]

@@ -14,15 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import (
-    MISSIONS_FILE,
-    PROTOCOL_FILE,
-    SHARED_FIELDS,
-    curve_grid,
-    read_missions,
-    read_protocol_file,
-    warn_dropped,
-)
+from ipp3d.evaluation.folder import SHARED_FIELDS, curve_grid, read_folder
 from ipp3d.evaluation.report import (
     CURVE_COLUMNS,
     curves,
@@ -38,22 +30,6 @@ from ipp3d.io import (
     write_json,
     writing_output,
 )
-
-
-def read_folder(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    """A benchmark folder's protocol and usable mission rows (read only).
-
-    Rows that do not parse are skipped with a warning line each on stderr, exactly the
-    rows a resumed benchmark would drop and run again.
-    """
-    folder = Path(folder)
-    proto_path, rows_path = folder / PROTOCOL_FILE, folder / MISSIONS_FILE
-    if not proto_path.is_file() or not rows_path.is_file():
-        raise ConfigError(f"{folder}: not a benchmark folder (no protocol.json / missions.csv)")
-    protocol = read_protocol_file(proto_path)
-    found = read_missions(rows_path, len(curve_grid(float(protocol["budget"]))))
-    warn_dropped(rows_path, found, "skipped (a resumed benchmark runs it again)")
-    return protocol, found.rows
 
 
 def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:

@@ -11,7 +11,7 @@ import numpy as np
 from ipp3d.io import atomic_write_bytes, atomic_write_text, write_csv, write_json
 
 if TYPE_CHECKING:
-    from ipp3d.evaluation.benchmark import Protocol
+    from ipp3d.evaluation.folder import Protocol
 
 CURVE_COLUMNS = ("planner", "budget", "discovered_pct_mean", "discovered_pct_std", "missions")
 _BAND_ALPHA = 0.18

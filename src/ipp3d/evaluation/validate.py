@@ -40,7 +40,8 @@ from typing import Any
 
 from ipp3d._parent_watch import exit_with_parent
 from ipp3d.errors import ConfigError
-from ipp3d.evaluation.benchmark import MissionSpec, run_spec
+from ipp3d.evaluation.benchmark import run_spec
+from ipp3d.evaluation.folder import MissionSpec
 from ipp3d.io import atomic_write_bytes, atomic_write_text, write_csv
 from ipp3d.mission.config import MissionConfig
 from ipp3d.seeding import (
