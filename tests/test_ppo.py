@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from ipp3d.cli.train_cmd import greedy_teacher
 from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import POLICY_FILE, TRAINER_FILE, load_policy
@@ -99,7 +100,7 @@ def test_one_iteration_on_a_tiny_world_local_processes(tmp_path: Path) -> None:
 def test_greedy_warm_start_clones_the_teacher(tmp_path: Path) -> None:
     imitation = ImitationConfig(episodes=2, epochs=2, batch_episodes=2, lr=3e-3)
     config = tiny_mission_config(imitation=imitation, total_steps=1)
-    trainer = train(config, tmp_path / "run")
+    trainer = train(config, tmp_path / "run", teacher=greedy_teacher)
     history = (tmp_path / "run" / "imitation.csv").read_text().splitlines()
     assert history[0] == "epoch,cross_entropy,value_mse,accuracy"
     assert len(history) == 1 + imitation.epochs

@@ -4,7 +4,8 @@
 ``--set`` may then only change the fields of
 :data:`~ipp3d.policy.ppo.RESUME_MUTABLE_FIELDS` (``--total-steps`` to extend a run,
 ``--workers``, ...). Ctrl-C or SIGTERM finishes the current update, writes a checkpoint
-and exits with 130 or 143.
+and exits with 130 or 143. The warm start (``imitation.episodes > 0``) clones the greedy
+planner (:func:`greedy_teacher`).
 """
 
 from __future__ import annotations
@@ -19,10 +20,28 @@ from ipp3d.cli.common import add_override_arg, positive_int, seed_int
 from ipp3d.errors import ConfigError
 
 if TYPE_CHECKING:
+    from ipp3d.mission.mission import Mission
+    from ipp3d.policy.imitation import ImitationConfig, Teacher
     from ipp3d.policy.ppo import TrainConfig
 
 RECENT_UPDATES = 10
 """Updates averaged for the progress bar's recent % discovered."""
+
+
+def greedy_teacher(config: ImitationConfig) -> Teacher:
+    """The warm start's demonstrator: the greedy planner with ``beta = teacher_beta``.
+
+    Pass it to :func:`ipp3d.policy.ppo.train` (``teacher=greedy_teacher``) to warm-start
+    from Python as ``ipp3d train`` does.
+    """
+    from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
+
+    planner = GreedyPlanner(GreedyConfig(beta=config.teacher_beta))
+
+    def teacher(mission: Mission) -> int:
+        return int(planner.plan(mission))
+
+    return teacher
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -128,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
             ray_address=args.ray_address,
             on_update=on_update,
             warn=warn,
+            teacher=greedy_teacher,
         )
     except TrainingInterrupted as stop:
         bar.close()

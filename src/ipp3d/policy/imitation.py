@@ -1,25 +1,33 @@
-"""Optional warm start: behaviour cloning of the greedy planner before PPO.
+"""Optional warm start: behaviour cloning of a teacher planner before PPO.
 
 PPO from a random initialisation needs many interactions before the pointer learns even
-the one-step UCB-per-cost preference that :mod:`ipp3d.planners.greedy` hard-codes. With
-``imitation.episodes > 0`` the trainer first flies that many greedy missions on training
-worlds (their own seed stream, disjoint from the PPO episodes) and fits the network to
-them: cross-entropy of the greedy choice under the policy, plus the value head on the
-episodes' returns under the training reward. The LSTM is unrolled over each whole
-episode (truncated nowhere), so the history state it learns matches deployment. PPO then
-starts from a policy that behaves like greedy and a value function that already fits.
+the one-step UCB-per-cost preference that the greedy planner hard-codes. With
+``imitation.episodes > 0`` the trainer first flies that many missions with a *teacher*
+on training worlds (their own seed stream, disjoint from the PPO episodes) and fits the
+network to them: cross-entropy of the teacher's choice under the policy, plus the value
+head on the episodes' returns under the training reward. The LSTM is unrolled over each
+whole episode (truncated nowhere), so the history state it learns matches deployment.
+PPO then starts from a policy that behaves like the teacher and a value function that
+already fits.
+
+The teacher is any :data:`Teacher` callable, built from the warm start's config by a
+:data:`TeacherFactory`. Planners live a layer above the policy, so the trainer is handed
+the factory: ``ipp3d train`` passes :func:`ipp3d.cli.train_cmd.greedy_teacher` (the
+greedy planner with ``beta = teacher_beta``), and so can a script calling
+:func:`ipp3d.policy.ppo.train`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
 from ipp3d.config import Config, require
-from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
+from ipp3d.mission.mission import Mission
 from ipp3d.policy.inputs import Observation
 from ipp3d.policy.network import AttentionPolicy, PolicyInput
 from ipp3d.policy.rollout import MissionEnv
@@ -31,7 +39,7 @@ class ImitationConfig(Config):
     """Behaviour-cloning warm start (0 episodes: pure PPO from a random network)."""
 
     episodes: int = 0
-    """Greedy demonstration missions to clone (0 disables the warm start)."""
+    """Teacher demonstration missions to clone (0 disables the warm start)."""
     epochs: int = 4
     """Passes over the demonstrations."""
     batch_episodes: int = 16
@@ -52,8 +60,14 @@ class ImitationConfig(Config):
         require(self.teacher_beta >= 0, "teacher_beta must be >= 0")
 
 
+Teacher = Callable[[Mission], int]
+"""A demonstrator: the node of ``mission.graph`` it takes in the mission's current state."""
+TeacherFactory = Callable[[ImitationConfig], Teacher]
+"""Builds the teacher of a warm start from its config (e.g. from ``teacher_beta``)."""
+
+
 class Demo(NamedTuple):
-    """One greedy episode: stacked observations, the teacher's actions and returns."""
+    """One teacher episode: stacked observations, the teacher's actions and returns."""
 
     obs: list[Observation]
     actions: np.ndarray
@@ -61,10 +75,9 @@ class Demo(NamedTuple):
 
 
 def collect_demos(
-    env: MissionEnv, config: ImitationConfig, run_seed: int, gamma: float
+    env: MissionEnv, config: ImitationConfig, run_seed: int, gamma: float, teacher: Teacher
 ) -> list[Demo]:
-    """Fly ``config.episodes`` greedy missions; returns-to-go use ``gamma``."""
-    teacher = GreedyPlanner(GreedyConfig(beta=config.teacher_beta))
+    """Fly ``config.episodes`` missions with ``teacher``; returns-to-go use ``gamma``."""
     demos = []
     for i in range(config.episodes):
         obs = env.reset(stream(run_seed, DEMO_STREAM, i))
@@ -72,7 +85,7 @@ def collect_demos(
         done = False
         while not done and len(actions) < env.episode.max_steps:
             assert env.mission is not None
-            action = int(teacher.plan(env.mission))
+            action = int(teacher(env.mission))
             observations.append(obs)
             actions.append(action)
             obs, reward, done, _ = env.step(action)
@@ -151,8 +164,9 @@ def warm_start(
     run_seed: int,
     gamma: float,
     generator: torch.Generator,
+    teacher: Teacher,
 ) -> list[dict[str, float]]:
-    """Collect greedy demonstrations and clone them into ``policy``."""
-    demos = collect_demos(env, config, run_seed, gamma)
+    """Collect ``teacher``'s demonstrations and clone them into ``policy``."""
+    demos = collect_demos(env, config, run_seed, gamma, teacher)
     policy.train()
     return clone(policy, demos, config, generator)

@@ -14,6 +14,9 @@ resumed run produces exactly the updates the uninterrupted one would have.
 run's own ``config.yaml``: only the fields of :data:`RESUME_MUTABLE_FIELDS` may change.
 A first SIGINT or SIGTERM lets the current update finish, writes a checkpoint and raises
 :class:`TrainingInterrupted`; a second one stops at once (the last checkpoint stays).
+A warm start (``imitation.episodes > 0``) needs its teacher passed in, e.g.
+``train(config, out, teacher=greedy_teacher)`` with
+:func:`ipp3d.cli.train_cmd.greedy_teacher` (see :mod:`ipp3d.policy.imitation`).
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ from ipp3d.policy.checkpoint import (
     trainer_state_bytes,
     write_checkpoint,
 )
-from ipp3d.policy.imitation import ImitationConfig, warm_start
+from ipp3d.policy.imitation import ImitationConfig, TeacherFactory, warm_start
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
 from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory, Trajectory
 from ipp3d.policy.workers import Backend, EnvFactory, make_backend, to_numpy_weights
@@ -268,12 +271,15 @@ class Trainer:
             use_ray,
         )
 
-    def warm_start(self) -> list[dict[str, float]]:
-        """Behaviour-clone the greedy planner (``config.imitation``) before any update."""
+    def warm_start(self, teacher: TeacherFactory) -> list[dict[str, float]]:
+        """Behaviour-clone the demonstrator ``teacher`` builds from ``config.imitation``."""
         cfg = self.config
         env = MissionEnvFactory(cfg.mission, cfg.episode).build()
         gen = torch.Generator().manual_seed(self._imitation_seed)
-        history = warm_start(self.policy, env, cfg.imitation, cfg.seed, cfg.ppo.gamma, gen)
+        demonstrator = teacher(cfg.imitation)
+        history = warm_start(
+            self.policy, env, cfg.imitation, cfg.seed, cfg.ppo.gamma, gen, demonstrator
+        )
         self.policy.eval()
         return history
 
@@ -650,22 +656,30 @@ def train(
     factory: EnvFactory | None = None,
     use_ray: bool = False,
     warn: Warn = _warn,
+    teacher: TeacherFactory | None = None,
 ) -> Trainer:
     """Train until ``config.total_steps``, checkpointing under ``out/checkpoint``.
 
     Resuming requires ``config`` to match the run's ``config.yaml`` outside
     :data:`RESUME_MUTABLE_FIELDS` (ConfigError otherwise). A SIGINT or SIGTERM ends the
     run after the current update with a checkpoint and raises :class:`TrainingInterrupted`.
+    ``teacher`` builds the warm start's demonstrator; a new run with
+    ``imitation.episodes > 0`` and no teacher is a ConfigError before anything is written.
     """
     out = Path(out)
     ckpt = out / CHECKPOINT_DIR
+    if not resume and config.imitation.episodes > 0 and teacher is None:
+        raise ConfigError(
+            f"imitation.episodes = {config.imitation.episodes} needs a teacher: pass "
+            "teacher=, e.g. ipp3d.cli.train_cmd.greedy_teacher"
+        )
     if resume and (saved := read_run_config(out)) is not None:
         check_resume_config(saved, config, out / CONFIG_FILE)
     out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(config, factory, workers=workers, ray_address=ray_address, use_ray=use_ray)
     try:
         with _StopOnSignal(trainer) as stop:
-            _run(trainer, out, ckpt, resume, on_update, warn, stop)
+            _run(trainer, out, ckpt, resume, on_update, warn, stop, teacher)
     finally:
         trainer.close()
     return trainer
@@ -679,13 +693,15 @@ def _run(
     on_update: Callable[[Trainer, dict[str, float]], None] | None,
     warn: Warn,
     stop: _StopOnSignal,
+    teacher: TeacherFactory | None,
 ) -> None:
     """The body of :func:`train` (signals already routed to ``stop``)."""
     config = trainer.config
     if resume:
         trainer.resume(ckpt)
     elif config.imitation.episodes > 0:
-        history = trainer.warm_start()
+        assert teacher is not None  # checked by train()
+        history = trainer.warm_start(teacher)
         write_csv(out / "imitation.csv", list(history[0]), history)
         _checkpoint(trainer, out)
     atomic_write_text(out / CONFIG_FILE, yaml.safe_dump(config.to_dict(), sort_keys=False))
