@@ -53,12 +53,17 @@ def _whiten(
     white: np.ndarray,
     mean: np.ndarray,
     var: np.ndarray,
-) -> None:
-    """Posterior of the real data at embedded ``queries`` (``q x 5``).
+) -> bool:
+    """Posterior of the real data at embedded ``queries`` (``q x 5``); False (and nothing
+    computed) when a query is not finite.
 
     ``white[j] = L^-1 k(X, q_j)``, ``mean[j] = white[j] . w``, ``var[j] = s^2 - |white[j]|^2``.
     """
     n = train_x.shape[0]
+    for j in range(queries.shape[0]):
+        for c in range(5):
+            if not math.isfinite(queries[j, c]):
+                return False
     for j in range(queries.shape[0]):
         row = white[j]
         ss = 0.0
@@ -77,6 +82,7 @@ def _whiten(
             mu += s * weights[i]
         mean[j] = mu
         var[j] = max(prior_var - ss, 0.0)
+    return True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -175,14 +181,13 @@ class FantasyGP:
 
     def evaluate(self, poses: np.ndarray, parents: np.ndarray) -> Evaluation:
         """Mean and branch-conditioned variance of ``q x 4`` poses after their ``parents``."""
-        if not np.all(np.isfinite(poses)):
-            raise ValueError("FantasyGP.evaluate: the GP is undefined at non-finite poses")
         q = poses.shape[0]
         emb = embed_actions(poses, self._yaw_scale)
         white = np.empty((q, self.n_train))
         mean = np.empty(q)
         var0 = np.empty(q)
-        _whiten(self._x, self._chol, self._weights, emb, *self._kernel, white, mean, var0)
+        if not _whiten(self._x, self._chol, self._weights, emb, *self._kernel, white, mean, var0):
+            raise ValueError("FantasyGP.evaluate: the GP is undefined at non-finite poses")
         c = np.zeros((q, self.anc.shape[1]))
         var = np.empty(q)
         _condition(

@@ -13,6 +13,8 @@ predicts is the cost the mission charges.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ipp3d.world.pose import Pose, yaw_changed
@@ -38,9 +40,12 @@ def action_costs(from_poses: np.ndarray, to_poses: np.ndarray, yaw_cost: float) 
     )
 
 
-def action_cost(a: Pose, b: Pose, yaw_cost: float) -> float:
-    """Cost of flying straight from ``a`` to ``b`` (:func:`action_costs` of one pair)."""
-    return float(action_costs(np.asarray(a), np.asarray(b), yaw_cost))
+def action_cost(a: Pose | np.ndarray, b: Pose | np.ndarray, yaw_cost: float) -> float:
+    """Cost of flying straight from pose ``a`` to pose ``b``: :func:`action_costs` of one
+    pair, in scalar arithmetic (the same operations in the same order, so the same bits)."""
+    dx, dy, dz = float(b[0]) - float(a[0]), float(b[1]) - float(a[1]), float(b[2]) - float(a[2])
+    turn = yaw_cost if yaw_changed(float(a[3]), float(b[3])) else 0.0
+    return math.sqrt(dx * dx + dy * dy + dz * dz) + turn
 
 
 def affordable_budget(horizon: float, remaining: float) -> float:

@@ -10,6 +10,8 @@ known-free positions in an axis-aligned box (the RIG-tree's samples).
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -25,21 +27,27 @@ _TINY = 1e-300
 def _keep_reachable(
     labels: np.ndarray,
     origin: np.ndarray,
-    candidates: np.ndarray,
+    normals: np.ndarray,
+    radius: np.ndarray,
     margin: int,
     known: bool,
     buf: np.ndarray,
     out: np.ndarray,
     n_found: int,
 ) -> int:
-    """Append the acceptable ``candidates`` to ``out[n_found:]`` in order, until ``out`` is
-    full; returns the new count. With ``known`` a candidate also needs a known ``margin``
-    neighbourhood (see :func:`~ipp3d.graph.reachability.known_clearance`)."""
+    """Append the acceptable samples ``origin + radius[t] * normals[t] / |normals[t]|`` to
+    ``out[n_found:]`` in order, until ``out`` is full; returns the new count. With
+    ``known`` a sample also needs a known ``margin`` neighbourhood (see
+    :func:`~ipp3d.graph.reachability.known_clearance`)."""
     res = labels.shape[0]
-    for t in range(candidates.shape[0]):
+    p = np.empty(3)
+    for t in range(normals.shape[0]):
         if n_found == out.shape[0]:
             break
-        p = candidates[t]
+        nx, ny, nz = normals[t, 0], normals[t, 1], normals[t, 2]
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz) + _TINY
+        for c in range(3):
+            p[c] = origin[c] + normals[t, c] / norm * radius[t]
         if not (0.0 <= p[0] <= 1.0 and 0.0 <= p[1] <= 1.0 and 0.0 <= p[2] <= 1.0):
             continue
         i = min(int(p[0] * res), res - 1)
@@ -60,8 +68,9 @@ class AnnulusSampler:
     """Reachable known-free positions around a point, uniform by volume in an annulus.
 
     Samples are drawn ``batch`` at a time (``batch x 3`` standard normals for the
-    directions, then ``batch`` uniforms for the radii) until ``k`` are accepted or
-    ``tries`` samples were drawn; accepted samples keep their drawing order.
+    directions, then ``batch`` uniforms ``u`` for the radii ``cbrt(r0^3 + u (r1^3 - r0^3))``)
+    until ``k`` are accepted or ``tries`` samples were drawn; accepted samples keep their
+    drawing order.
     """
 
     def __init__(
@@ -91,14 +100,16 @@ class AnnulusSampler:
         while n_found < k and tries < self.tries:
             m = min(self.batch, self.tries - tries)
             tries += m
-            direction = rng.standard_normal((m, 3))
-            direction /= np.linalg.norm(direction, axis=1, keepdims=True) + _TINY
-            radius = np.cbrt(self._r0 + rng.random(m) * (self._r1 - self._r0))
-            candidates = origin + direction * radius[:, None]
+            normals = rng.standard_normal((m, 3))
+            radius = rng.random(m)
+            radius *= self._r1 - self._r0
+            radius += self._r0
+            np.cbrt(radius, out=radius)
             n_found = _keep_reachable(
                 labels,
                 origin,
-                candidates,
+                normals,
+                radius,
                 self.margin,
                 self.known_clearance,
                 self._buf,

@@ -45,11 +45,11 @@ import numpy as np
 from ipp3d.belief.fantasy import FantasyGP
 from ipp3d.config import require
 from ipp3d.errors import ConfigError
-from ipp3d.graph.costs import BUDGET_EPS, per_cost, turn_costs
+from ipp3d.graph.costs import BUDGET_EPS, turn_costs
 from ipp3d.graph.reachability import blocked_chains
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Clock, Decision, SearchConfig, register
-from ipp3d.planners.search import SearchPlanner, one_blas_thread
+from ipp3d.planners.search import SearchPlanner, one_blas_thread, ucb_per_cost
 from ipp3d.world.pose import Pose, yaw_changed, yaw_gap
 
 _DIMS_PER_HOP = 4
@@ -221,9 +221,7 @@ class CmaesPlanner(SearchPlanner):
 
     def node_scores(self, mission: Mission) -> np.ndarray:
         """The ``greedy`` score: UCB per unit cost of every node."""
-        g, cfg = mission.graph, self.config
-        ucb = mission.graph_mean + cfg.ucb_beta * np.sqrt(mission.graph_var)
-        return per_cost(ucb, g.cost, g.legal, cfg.min_cost)
+        return ucb_per_cost(mission, self.config.ucb_beta, self.config.min_cost)
 
     def objective(self, mission: Mission, x: np.ndarray, yaws: np.ndarray) -> np.ndarray:
         """Objective to minimise for a population ``x`` (``P x 4H``): ``-J`` or a penalty."""

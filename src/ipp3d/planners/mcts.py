@@ -41,7 +41,7 @@ import numpy as np
 
 from ipp3d.belief.fantasy import FantasyGP, information_gain
 from ipp3d.config import require
-from ipp3d.graph.costs import action_costs, affordable_budget
+from ipp3d.graph.costs import action_cost, action_costs, affordable_budget
 from ipp3d.graph.reachability import known_clearance
 from ipp3d.graph.sampling import AnnulusSampler
 from ipp3d.mission.mission import Mission
@@ -312,7 +312,7 @@ class MCTSPlanner(SearchPlanner):
                 break
             yaw = self._yaws[self.decision_rng.integers(self._yaws.shape[0])]
             nxt = np.array((*sampled[0], yaw))
-            cost = float(action_costs(pose, nxt, yaw_cost))
+            cost = action_cost(pose, nxt, yaw_cost)
             if spent + cost > self._budget:
                 break
             ev = gp.evaluate(nxt[None, :], np.array([gid]))

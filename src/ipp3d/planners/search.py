@@ -67,6 +67,14 @@ def run_anytime(iterate: Callable[[], bool], deadline: Deadline, max_iterations:
     return done
 
 
+def ucb_per_cost(mission: Mission, ucb_beta: float, min_cost: float) -> np.ndarray:
+    """GP-UCB ``m + ucb_beta * sqrt(k)`` per unit cost (floored at ``min_cost``) of every
+    graph node, ``-inf`` for illegal nodes: the ``greedy`` score."""
+    g = mission.graph
+    ucb = mission.graph_mean + ucb_beta * np.sqrt(mission.graph_var)
+    return per_cost(ucb, g.cost, g.legal, min_cost)
+
+
 def information_per_cost(mission: Mission, info_weight: float) -> np.ndarray:
     """:func:`~ipp3d.belief.fantasy.information_gain` per unit cost of every graph node
     (``-inf`` for illegal nodes): the one-step view of the information-driven searches."""

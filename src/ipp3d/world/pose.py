@@ -60,6 +60,9 @@ def yaw_changed(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray | bo
     a ``bool`` for two scalars, an elementwise boolean array otherwise, both from the
     same arithmetic so a scalar and a batched check never disagree.
     """
+    if isinstance(a, float) and isinstance(b, float):
+        d = (a - b) % TWO_PI  # np.remainder's arithmetic, without the array overhead
+        return bool(min(d, TWO_PI - d) > YAW_TOL)
     changed = yaw_gap(a, b) > YAW_TOL
     return bool(changed) if np.ndim(changed) == 0 else changed
 
