@@ -11,20 +11,31 @@ Each source version gets its own ``numba-<digest>`` folder; when a version's fol
 first set up, the sibling folders of other versions that nobody has touched for
 :data:`STALE_AFTER_S` are removed, so the cache does not grow with every upgrade. The
 grace period keeps the folder of another version that is running at the same time (a
-second installation, an older process still compiling); the folder in use is touched at
-every import. Removal is best effort: another process may be removing the same folder.
+second installation, an older process still compiling); the folder in use is touched
+once by every process that uses it. Removal is best effort: another process may be
+removing the same folder.
+
+numba fixes a kernel's cache folder when the kernel is *decorated*, so the folder must be
+set up before the first kernel module runs its decorators, and only a process that
+compiles kernels pays for hashing the source. :func:`jit` does it at its first use;
+kernels still decorated with a bare ``numba.njit(cache=True)`` are covered by the
+import hook that ``import ipp3d`` installs (:func:`ensure_configured` just before numba
+is first imported, see ``ipp3d/__init__.py``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import os
 import re
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 _PACKAGE = Path(__file__).resolve().parent
 _DIGEST_CHARS = 16
@@ -68,6 +79,24 @@ def configure() -> None:
     config = sys.modules.get("numba.core.config")
     if config is not None:  # numba was imported first: its config is already read
         config.CACHE_DIR = str(folder)
+
+
+@functools.cache
+def ensure_configured() -> None:
+    """:func:`configure`, once per process (before the first kernel is decorated)."""
+    configure()
+
+
+def jit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
+    """``numba.njit(cache=True, **options)`` with the cache folder of this source version.
+
+    Decorate kernels with ``@jit(nogil=True)``: the folder is set up at the first
+    decoration, so that its cached machine code is never stale (see the module docstring).
+    """
+    ensure_configured()
+    import numba
+
+    return numba.njit(cache=True, **options)
 
 
 def remove_stale(
