@@ -7,22 +7,22 @@ import dataclasses
 import numpy as np
 
 from ipp3d.config import require
-from ipp3d.graph.costs import per_cost
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.planners.search import ucb_per_cost
 
 
 @dataclasses.dataclass(frozen=True)
 class GreedyConfig(PlannerConfig):
-    """Score ``(m(a) + beta * sqrt(k(a, a))) / cost(a)``, the best legal node wins."""
+    """Score ``(m(a) + ucb_beta * sqrt(k(a, a))) / cost(a)``, the best legal node wins."""
 
-    beta: float = 1.0
-    """Weight of the posterior standard deviation (exploration)."""
+    ucb_beta: float = 1.0
+    """Weight of the posterior standard deviation in the UCB utility (exploration)."""
     min_cost: float = 1e-3
     """Costs are floored at this value so a free action cannot dominate by division."""
 
     def __post_init__(self) -> None:
-        require(self.beta >= 0, "beta must be >= 0")
+        require(self.ucb_beta >= 0, "ucb_beta must be >= 0")
         require(self.min_cost > 0, "min_cost must be > 0")
 
 
@@ -36,9 +36,7 @@ class GreedyPlanner(Planner):
 
     def scores(self, mission: Mission) -> np.ndarray:
         """UCB-per-cost of every node; illegal nodes get ``-inf``."""
-        g = mission.graph
-        ucb = mission.graph_mean + self.config.beta * np.sqrt(mission.graph_var)
-        return per_cost(ucb, g.cost, g.legal, self.config.min_cost)
+        return ucb_per_cost(mission, self.config.ucb_beta, self.config.min_cost)
 
     def plan(self, mission: Mission) -> Decision:
         return int(np.argmax(self.scores(mission)))
