@@ -22,6 +22,14 @@ Random streams: the planner's generator (:meth:`~ipp3d.planners.base.Planner.res
 draws one seed per decision, and everything random in decision ``k`` comes from the
 generator that seed starts. Decision ``k``'s stream is therefore fixed by the planner's
 seed and ``k`` alone: how far a time-limited search got never shifts a later decision.
+
+One-step node scores (:func:`ucb_per_cost`, the ``greedy`` score, and
+:func:`information_per_cost`) are what fallbacks and start points are chosen by. The rest
+of the toolkit lives one layer down: turns in :mod:`ipp3d.world.pose`, costs and
+``BUDGET_EPS`` in :mod:`ipp3d.graph.costs`, segment checks in
+:mod:`ipp3d.graph.reachability`, samplers in :mod:`ipp3d.graph.sampling`, routing and
+tours in :mod:`ipp3d.graph.roadmap` and :mod:`ipp3d.graph.tours`, the GP after simulated
+observations in :mod:`ipp3d.belief.fantasy`.
 """
 
 from __future__ import annotations
