@@ -29,14 +29,14 @@ RECENT_UPDATES = 10
 
 
 def greedy_teacher(config: ImitationConfig) -> Teacher:
-    """The warm start's demonstrator: the greedy planner with ``beta = teacher_beta``.
+    """The warm start's demonstrator: the greedy planner with ``ucb_beta = teacher_beta``.
 
     Pass it to :func:`ipp3d.policy.ppo.train` (``teacher=greedy_teacher``) to warm-start
     from Python as ``ipp3d train`` does.
     """
     from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
 
-    planner = GreedyPlanner(GreedyConfig(beta=config.teacher_beta))
+    planner = GreedyPlanner(GreedyConfig(ucb_beta=config.teacher_beta))
 
     def teacher(mission: Mission) -> int:
         return int(planner.plan(mission))

@@ -13,7 +13,7 @@ already fits.
 The teacher is any :data:`Teacher` callable, built from the warm start's config by a
 :data:`TeacherFactory`. Planners live a layer above the policy, so the trainer is handed
 the factory: ``ipp3d train`` passes :func:`ipp3d.cli.train_cmd.greedy_teacher` (the
-greedy planner with ``beta = teacher_beta``), and so can a script calling
+greedy planner with ``ucb_beta = teacher_beta``), and so can a script calling
 :func:`ipp3d.policy.ppo.train`.
 """
 
@@ -49,7 +49,7 @@ class ImitationConfig(Config):
     value_coef: float = 0.5
     """Weight of the value regression on the demonstration returns."""
     teacher_beta: float = 1.0
-    """``beta`` of the greedy teacher (UCB width)."""
+    """``ucb_beta`` of the greedy teacher (UCB width)."""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 0, "episodes must be >= 0")
