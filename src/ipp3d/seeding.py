@@ -34,7 +34,14 @@ PLANNER_STREAM = 7
 
 # -- stream keys extending a training run's seed ------------------------------------------
 TORCH_STREAM = 5
-"""Network initialisation, minibatch shuffling and the warm start's shuffling."""
+"""Network initialisation, minibatch shuffling and the warm start's shuffling: torch
+generators seeded from :func:`torch_seed` of this stream plus the offsets below."""
+MINIBATCH_SEED_OFFSET = 1
+"""The minibatch-shuffling generator's seed: the torch stream's seed plus this."""
+IMITATION_SEED_OFFSET = 2
+"""The warm start's shuffling generator's seed: the torch stream's seed plus this."""
+TORCH_INIT_SEED_BOUND = 2**62
+"""The global torch seed of the network initialisation is drawn below this."""
 EPISODE_STREAM = 11
 """Training episode ``i``: its world, budget, graph sampling and sampled actions."""
 DEMO_STREAM = 13
@@ -56,6 +63,11 @@ HIGH_VALIDATION_SEED0 = 1_000_000
 SEED_BOUND = 2**31 - 1
 """Seeds drawn from a generator (training worlds, env worlds and missions) lie in
 ``[0, SEED_BOUND)``."""
+
+
+def torch_seed(seed: np.random.SeedSequence) -> int:
+    """A non-negative 63-bit integer from ``seed`` for ``torch.Generator.manual_seed``."""
+    return int(seed.generate_state(1, np.uint64)[0] >> 1)
 
 
 def stream(seed: int | Sequence[int], key: int, *index: int) -> np.random.SeedSequence:

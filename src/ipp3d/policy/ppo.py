@@ -59,7 +59,14 @@ from ipp3d.policy.imitation import ImitationConfig, TeacherFactory, warm_start
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
 from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory, Trajectory
 from ipp3d.policy.workers import Backend, EnvFactory, make_backend, to_numpy_weights
-from ipp3d.seeding import TORCH_STREAM, stream
+from ipp3d.seeding import (
+    IMITATION_SEED_OFFSET,
+    MINIBATCH_SEED_OFFSET,
+    TORCH_INIT_SEED_BOUND,
+    TORCH_STREAM,
+    stream,
+    torch_seed,
+)
 
 METRIC_COLUMNS = (
     "update",
@@ -81,8 +88,6 @@ METRIC_COLUMNS = (
     "explained_variance",
     "lr",
 )
-_IMITATION_SEED_OFFSET = 2
-"""Offset of the warm start's shuffling generator from the minibatch generator's seed."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -244,14 +249,13 @@ class Trainer:
         self.config = config
         torch.set_num_threads(config.torch_threads)
         self.factory = factory or MissionEnvFactory(config.mission, config.episode)
-        ss = stream(config.seed, TORCH_STREAM)
-        torch_seed = int(ss.generate_state(1, np.uint64)[0] >> 1)
-        init_gen = torch.Generator().manual_seed(torch_seed)
+        base_seed = torch_seed(stream(config.seed, TORCH_STREAM))
+        init_gen = torch.Generator().manual_seed(base_seed)
         with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(int(torch.randint(2**62, (1,), generator=init_gen)))
+            torch.manual_seed(int(torch.randint(TORCH_INIT_SEED_BOUND, (1,), generator=init_gen)))
             self.policy = AttentionPolicy(config.policy)
-        self.generator = torch.Generator().manual_seed(torch_seed + 1)
-        self._imitation_seed = torch_seed + _IMITATION_SEED_OFFSET
+        self.generator = torch.Generator().manual_seed(base_seed + MINIBATCH_SEED_OFFSET)
+        self._imitation_seed = base_seed + IMITATION_SEED_OFFSET
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.ppo.lr)
         self.scheduler = torch.optim.lr_scheduler.StepLR(
             self.optimizer, step_size=config.ppo.lr_decay_every, gamma=config.ppo.lr_decay

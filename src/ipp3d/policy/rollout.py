@@ -22,7 +22,7 @@ from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.policy.inputs import Observation, observe
 from ipp3d.policy.network import AttentionPolicy, PolicyInput
-from ipp3d.seeding import EPISODE_STREAM, SEED_BOUND, TEST_WORLD_SEEDS, stream
+from ipp3d.seeding import EPISODE_STREAM, SEED_BOUND, TEST_WORLD_SEEDS, stream, torch_seed
 from ipp3d.world.families import make_scenario
 from ipp3d.world.world import World
 
@@ -161,7 +161,7 @@ def run_episode(
     """Play one whole episode, sampling actions from ``policy``."""
     ss = episode_seed(run_seed, episode)
     env_ss, action_ss = ss.spawn(2)
-    gen = torch.Generator().manual_seed(int(action_ss.generate_state(1, np.uint64)[0] >> 1))
+    gen = torch.Generator().manual_seed(torch_seed(action_ss))
     obs = env.reset(env_ss)
     h, c = policy.initial_state()
     rows: dict[str, list[Any]] = {k: [] for k in Trajectory._fields[:11]}
