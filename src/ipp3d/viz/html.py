@@ -42,7 +42,7 @@ from ipp3d.viz.plot import (
 if TYPE_CHECKING:
     from ipp3d.mission.mission import Mission
     from ipp3d.sensing.camera import SensorConfig
-    from ipp3d.world.scenario import Crown
+    from ipp3d.world.solids import Crown
     from ipp3d.world.world import World
 
 DECIMALS = 4
