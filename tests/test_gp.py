@@ -254,6 +254,48 @@ def test_information_gain_ignores_known_views() -> None:
     assert gain[1] > gain[2] > 0.0
 
 
+def test_copy_is_independent():
+    rng = np.random.default_rng(5)
+    cfg = GPConfig(initial_capacity=4)
+    gp = IncrementalGP(cfg)
+    x0, y0 = _actions(rng, 6), rng.random(6)
+    gp.add(x0, y0)
+    query = _actions(rng, 10)
+    mean0, var0 = gp.predict(query)
+
+    twin = gp.copy()
+    assert twin.n == gp.n
+    np.testing.assert_array_equal(twin.predict(query)[0], mean0)
+    x1, y1 = _actions(rng, 100), rng.random(100)
+    twin.add(x1, y1)  # grows past the copy's capacity
+    assert twin.n == 106
+    assert gp.n == 6
+    np.testing.assert_array_equal(gp.predict(query)[0], mean0)
+    np.testing.assert_array_equal(gp.predict(query)[1], var0)
+    assert not np.allclose(twin.predict(query)[1], var0)
+    ref_mean, ref_var = _dense(cfg, np.vstack([x0, x1]), np.concatenate([y0, y1]), query)
+    np.testing.assert_allclose(twin.predict(query)[0], ref_mean, atol=1e-7, rtol=1e-6)
+    np.testing.assert_allclose(twin.predict(query)[1], ref_var, atol=1e-8, rtol=1e-6)
+
+    # and the other way round: the original's new data does not reach the copy
+    twin_mean, twin_var = twin.predict(query)
+    x2, y2 = _actions(rng, 3), rng.random(3)
+    gp.add(x2, y2)
+    np.testing.assert_array_equal(twin.predict(query)[0], twin_mean)
+    np.testing.assert_array_equal(twin.predict(query)[1], twin_var)
+    ref_mean, ref_var = _dense(cfg, np.vstack([x0, x2]), np.concatenate([y0, y2]), query)
+    np.testing.assert_allclose(gp.predict(query)[0], ref_mean, atol=1e-7, rtol=1e-6)
+    np.testing.assert_allclose(gp.predict(query)[1], ref_var, atol=1e-8, rtol=1e-6)
+
+
+def test_copy_of_empty_gp():
+    gp = IncrementalGP()
+    twin = gp.copy()
+    twin.add(np.array([[0.5, 0.5, 0.5, 0.0]]), np.array([1.0]))
+    assert gp.n == 0
+    assert twin.n == 1
+
+
 def test_add_checks_lengths():
     gp = IncrementalGP()
     with pytest.raises(ValueError, match="2 actions but 3 utilities"):

@@ -214,3 +214,23 @@ class IncrementalGP:
     def predict_var(self, actions: np.ndarray) -> np.ndarray:
         """Posterior variance only (what the exploration reward needs)."""
         return self.predict(actions)[1]
+
+    def copy(self) -> IncrementalGP:
+        """An independent snapshot (e.g. the GP before a step's real observations).
+
+        Simulated observations need no copy: see :class:`~ipp3d.belief.fantasy.FantasyGP`.
+        """
+        other = IncrementalGP.__new__(IncrementalGP)
+        other.config = self.config
+        n = self._n
+        cap = max(n + 64, self.config.initial_capacity)
+        other._x = np.empty((cap, 5))
+        other._x[:n] = self._x[:n]
+        other._y = np.empty(cap)
+        other._y[:n] = self._y[:n]
+        other._chol = np.zeros((cap, cap))
+        other._chol[:n, :n] = self._chol[:n, :n]
+        other._w = np.empty(cap)
+        other._w[:n] = self._w[:n]
+        other._n = n
+        return other
