@@ -60,6 +60,10 @@ VALIDATION_SEEDS = range(VALIDATION_SEED0, 2030)
 """The block of world seeds reserved for model selection."""
 HIGH_VALIDATION_SEED0 = 1_000_000
 """World seeds from here on are free for model selection too."""
+TRAINING_SEED0 = 1_000_000
+"""Generated training worlds (and the Gym env's drawn worlds) have seeds from here on, so
+they never coincide with a test world, a validation world below it, or any other seed
+below 100,000 that is kept for evaluation."""
 SEED_BOUND = 2**31 - 1
 """Seeds drawn from a generator (training worlds, env worlds and missions) lie in
 ``[0, SEED_BOUND)``."""

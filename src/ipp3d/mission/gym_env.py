@@ -19,7 +19,7 @@ from ipp3d.errors import ConfigError
 from ipp3d.graph.features import FEATURE_BOUND, N_NODE_FEATURES, node_features
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
-from ipp3d.seeding import SEED_BOUND
+from ipp3d.seeding import SEED_BOUND, TRAINING_SEED0
 from ipp3d.world.families import make_scenario
 from ipp3d.world.scenario import Scenario
 from ipp3d.world.world import World
@@ -102,7 +102,7 @@ class DynamicGraphIPPEnv(gym.Env):
         seed = (
             self.world_seed
             if self.world_seed is not None
-            else int(self.np_random.integers(SEED_BOUND))
+            else int(self.np_random.integers(TRAINING_SEED0, SEED_BOUND))
         )
         return World(make_scenario(self.scenario, seed, self._world_config))
 

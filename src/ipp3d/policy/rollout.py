@@ -22,7 +22,7 @@ from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.policy.inputs import Observation, observe
 from ipp3d.policy.network import AttentionPolicy, PolicyInput
-from ipp3d.seeding import EPISODE_STREAM, SEED_BOUND, TEST_WORLD_SEEDS, stream, torch_seed
+from ipp3d.seeding import EPISODE_STREAM, SEED_BOUND, TRAINING_SEED0, stream, torch_seed
 from ipp3d.world.families import make_scenario
 from ipp3d.world.world import World
 
@@ -85,11 +85,8 @@ class MissionEnv:
         self._parts: dict[str, float] = {}
 
     def world_seed(self, rng: np.random.Generator) -> int:
-        """A training world seed, never one of the test worlds."""
-        while True:
-            seed = int(rng.integers(SEED_BOUND))
-            if seed not in TEST_WORLD_SEEDS:
-                return seed
+        """A training world seed, in ``[TRAINING_SEED0, SEED_BOUND)``: never an evaluation seed."""
+        return int(rng.integers(TRAINING_SEED0, SEED_BOUND))
 
     def reset(self, seed: np.random.SeedSequence) -> Observation:
         world_ss, mission_ss = seed.spawn(2)
