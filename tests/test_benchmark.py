@@ -142,8 +142,11 @@ def test_different_protocol_in_same_folder_is_refused(tmp_path: Path) -> None:
         (["--planners", "random", "--worlds", "0"], "must be >= 1"),
         (["--planners", "random", "--budget", "-1"], "must be a finite number > 0"),
         (["--planners", "random,random"], "listed twice"),
-        (["--planners", "random", "--planner-option", "greedy.beta=2"], "not benchmarked"),
-        (["--planners", "greedy", "--planner-option", "greedy.beta=-1"], "beta must be >= 0"),
+        (["--planners", "random", "--planner-option", "greedy.ucb_beta=2"], "not benchmarked"),
+        (
+            ["--planners", "greedy", "--planner-option", "greedy.ucb_beta=-1"],
+            "ucb_beta must be >= 0",
+        ),
         (["--planners", "greedy", "--planner-option", "greedy.nope=1"], "unknown config key"),
         (["--planners", "random", "--scenario", "moon"], "invalid choice"),
     ],
@@ -179,6 +182,8 @@ def test_planners_can_be_added_to_a_folder_but_not_reconfigured(tmp_path: Path) 
     assert sorted(r["planner"] for r in rows) == ["greedy", "random"]
     stored = json.loads((tmp_path / "protocol.json").read_text())["planners"]
     assert stored == {"random": {}, "greedy": {}}
-    changed = Protocol(("greedy",), "random", 1, 1, 0.5, planner_options={"greedy": {"beta": 2}})
+    changed = Protocol(
+        ("greedy",), "random", 1, 1, 0.5, planner_options={"greedy": {"ucb_beta": 2}}
+    )
     with pytest.raises(ConfigError, match="greedy options"):
         run_benchmark(changed, tmp_path, progress=False)

@@ -103,7 +103,7 @@ def _write(tmp_path: Path, name: str, text: str) -> str:
         (["--set", "graph.k=0"], "k must be >= 1"),
         (["--set", "sensor.max_range=far"], "sensor.max_range: expected a number"),
         (["--set", "nonsense=1"], "unknown config key"),
-        (["--planner-option", "beta=-2"], "beta must be >= 0"),
+        (["--planner-option", "ucb_beta=-2"], "ucb_beta must be >= 0"),
         (["--scenario-file", "@missing.json"], "cannot read scenario file"),
         (["--scenario-file", "@bad.json"], "not valid JSON"),
         (["--scenario-file", "@inside.json"], "inside an obstacle"),

@@ -251,7 +251,7 @@ def test_hostile_planner_option_values_are_one_line_errors(tmp_path, capsys, raw
             "--out",
             str(tmp_path / "o"),
             "--planner-option",
-            f"beta={raw}",
+            f"ucb_beta={raw}",
         ]
     )
     err = capsys.readouterr().err

@@ -18,17 +18,17 @@ import numpy as np
 from ipp3d.belief.gp import IncrementalGP
 from ipp3d.belief.occupancy import BeliefMap
 from ipp3d.errors import ConfigError, IllegalActionError
-from ipp3d.graph.dynamic_graph import DynamicGraph, GraphBuilder, action_cost
+from ipp3d.graph.costs import BUDGET_EPS, action_cost, turn_costs
+from ipp3d.graph.dynamic_graph import DynamicGraph, GraphBuilder
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.reward import Reward, combine, high_interest, workspace_actions
 from ipp3d.sensing.base import Sensor
 from ipp3d.sensing.models import make_sensor
-from ipp3d.world.pose import Pose, same_yaw, wrap_yaw
+from ipp3d.world.pose import Pose, wrap_yaw
 from ipp3d.world.traversal import segment_blocked, traversal_buffer
 from ipp3d.world.voxels import FREE
 from ipp3d.world.world import World
 
-_BUDGET_EPS = 1e-12
 _SHOT_EPS = 1e-9
 """Slack when counting the equidistant shots of a leg without an arrival shot: a shot
 point that float noise puts just past the leg's end still belongs to this leg."""
@@ -173,7 +173,7 @@ class Mission:
         cost = action_cost(self.pose, pose, self.config.graph.yaw_cost)
         remaining = self.remaining_budget
         if cost > remaining:
-            turn = 0.0 if same_yaw(self.pose.yaw, pose.yaw) else self.config.graph.yaw_cost
+            turn = float(turn_costs(self.pose.yaw, pose.yaw, self.config.graph.yaw_cost))
             if turn > remaining:  # cannot afford the turn: keep the current yaw
                 pose = Pose(pose.x, pose.y, pose.z, self.pose.yaw)
                 turn = 0.0
@@ -201,7 +201,7 @@ class Mission:
         t3 = time.perf_counter()
         self.pose = target
         self.budget_used = min(self.budget_used + cost, self.budget)
-        if self.budget - self.budget_used < _BUDGET_EPS:
+        if self.budget - self.budget_used < BUDGET_EPS:
             self.budget_used = self.budget
         self.steps += 1
         self.collisions += int(collided)
