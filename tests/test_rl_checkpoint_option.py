@@ -36,3 +36,15 @@ def test_a_run_cut_during_a_checkpoint_replacement_uses_the_previous_one(tmp_pat
 def test_a_folder_without_weights_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(CheckpointError, match=r"no policy\.safetensors"):
         resolve_checkpoint(str(tmp_path))
+
+
+def test_the_model_option_picks_a_shipped_policy_by_name() -> None:
+    from ipp3d.errors import ConfigError
+    from ipp3d.planners import make_planner
+    from ipp3d.planners.rl import shipped_models
+
+    assert "dynamic-k20" in shipped_models()
+    planner = make_planner("rl", {"model": "dynamic-k20"})
+    assert planner.path == shipped_policy_path("dynamic-k20")
+    with pytest.raises(ConfigError, match="no shipped policy 'dynamic-k99'"):
+        make_planner("rl", {"model": "dynamic-k99"})

@@ -1,8 +1,9 @@
 """The learned dynamic-graph planner: the PPO-trained attention policy, used greedily.
 
 By default it loads the policy shipped with the package
-(``ipp3d/models/dynamic-k20/policy.safetensors``); ``checkpoint`` selects another one
-(a ``policy.safetensors`` file or a training run's ``checkpoint`` folder). torch is
+(``ipp3d/models/dynamic-k20/policy.safetensors``); ``model`` picks another shipped policy by
+name (``ipp3d/models/NAME/``) and ``checkpoint`` any other weights (a ``policy.safetensors``
+file or a training run's folder). torch is
 imported when the planner is built, so importing :mod:`ipp3d.planners` stays fast.
 """
 
@@ -31,10 +32,18 @@ def shipped_policy_path(name: str = SHIPPED_POLICY) -> Path:
     return Path(str(resources.files("ipp3d") / "models" / name / POLICY_FILE))
 
 
-def resolve_checkpoint(checkpoint: str | None) -> Path:
-    """The weights file for a ``checkpoint`` option (None: the shipped policy)."""
+def shipped_models() -> list[str]:
+    """Names of the policies shipped inside the package (``ipp3d/models/NAME/``)."""
+    root = resources.files("ipp3d") / "models"
+    return sorted(
+        entry.name for entry in root.iterdir() if entry.is_dir() and (entry / POLICY_FILE).is_file()
+    )
+
+
+def resolve_checkpoint(checkpoint: str | None, model: str = SHIPPED_POLICY) -> Path:
+    """The weights file for the ``checkpoint`` option, else the shipped policy ``model``."""
     if checkpoint is None:
-        return shipped_policy_path()
+        return shipped_policy_path(model)
     path = Path(checkpoint).expanduser()
     if path.is_dir():
         from ipp3d.policy.checkpoint import checkpoint_dir
@@ -83,13 +92,21 @@ def _load(path: str, mtime_ns: int) -> Any:
 class RLConfig(PlannerConfig):
     """Which policy to load and how to run it."""
 
+    model: str = SHIPPED_POLICY
+    """Shipped policy to load by name (a folder of ``ipp3d/models``, e.g. ``dynamic-k20``)."""
     checkpoint: str | None = None
-    """Policy weights (file or run folder); None loads the shipped K = 20 policy."""
+    """Policy weights (file or run folder) instead of a shipped ``model``."""
     threads: int = 1
     """torch threads for inference (one is fastest for a single small graph)."""
 
     def __post_init__(self) -> None:
         require(self.threads >= 1, "threads must be >= 1")
+        if self.checkpoint is None:
+            known = shipped_models()
+            require(
+                self.model in known,
+                f"model: no shipped policy {self.model!r} (shipped: {', '.join(known)})",
+            )
 
 
 @register
@@ -107,7 +124,7 @@ class RLPlanner(Planner):
         torch.set_num_threads(self.config.threads)
         from ipp3d.policy import inputs, rollout  # noqa: F401  (imported before planning)
 
-        path = resolve_checkpoint(self.config.checkpoint)
+        path = resolve_checkpoint(self.config.checkpoint, self.config.model)
         if not path.is_file():
             raise CheckpointError(f"{path}: policy checkpoint not found")
         self.path = path
