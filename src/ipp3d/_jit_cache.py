@@ -76,7 +76,7 @@ def configure() -> None:
             folder.mkdir(parents=True, exist_ok=True)
         remove_stale(root, keep=folder.name)
     os.environ["NUMBA_CACHE_DIR"] = str(folder)
-    config = sys.modules.get("numba.core.config")
+    config: Any = sys.modules.get("numba.core.config")  # its settings are module globals
     if config is not None:  # numba was imported first: its config is already read
         config.CACHE_DIR = str(folder)
 

@@ -174,7 +174,9 @@ class Config:
         super().__init_subclass__(**kwargs)
         own = cls.__dict__.get("__post_init__")
         if own is not None and not getattr(own, _CHECKS_FINITE, False):
-            cls.__post_init__ = _checked_post_init(own)  # type: ignore[method-assign]
+            # mypy rejects assigning to a method, and the wrapper is typed loosely
+            # (``Callable[[Any], None]``) to serve every subclass
+            cls.__post_init__ = _checked_post_init(own)  # type: ignore[method-assign, assignment]
 
     def __post_init__(self) -> None:
         """Validate what every config shares: all float values are finite."""

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
+from typing import cast
 
 import numba
 import numpy as np
@@ -90,7 +92,10 @@ def matern(r: np.ndarray, nu: float, prior_var: float) -> np.ndarray:
     return prior_var * (1.0 + s + s * s / 3.0) * np.exp(-s)
 
 
-matern_scalar = numba.njit(cache=True, nogil=True)(matern)
+# typed as called from the compiled loops: one float distance in, one float out
+matern_scalar = cast(
+    "Callable[[float, float, float], float]", numba.njit(cache=True, nogil=True)(matern)
+)
 """The same kernel compiled for one scaled distance, for compiled loops (see fantasy)."""
 
 

@@ -476,7 +476,7 @@ def write_summary(run_dir: Path, result: ValidationResult) -> None:
     columns = ["update", "env_steps", col_a] + ([col_b] if col_b else [])
     rows = []
     for s in result.scores:
-        row = {"update": s.snapshot.update, "env_steps": s.snapshot.env_steps}
+        row: dict[str, int | str] = {"update": s.snapshot.update, "env_steps": s.snapshot.env_steps}
         row[col_a] = _csv_value(s.mean_a)
         if col_b:
             row[col_b] = _csv_value(s.mean_b)

@@ -282,16 +282,16 @@ class CmaesPlanner(SearchPlanner):
                 break
             offset = graph.poses[node, :3] - mission.pose.position
             yaw = float(graph.poses[node, 3])
-            hops = []
+            shuttle = []
             for _ in range(horizon):
-                hops.append(np.concatenate([offset, [yaw]]))
+                shuttle.append(np.concatenate([offset, [yaw]]))
                 offset, yaw = -offset, yaw + _QUARTER_TURN
-            starts.append(np.concatenate(hops))
+            starts.append(np.concatenate(shuttle))
         if not starts:
             direction = self.decision_rng.standard_normal(3)
             mid = 0.5 * (mission.config.graph.radius_min + mission.config.graph.radius_max)
             hop = np.concatenate(
-                [mid * direction / max(np.linalg.norm(direction), _TINY), [mission.pose.yaw]]
+                [mid * direction / max(float(np.linalg.norm(direction)), _TINY), [mission.pose.yaw]]
             )
             starts.append(np.tile(hop, horizon))
         return np.array(starts, dtype=np.float64)

@@ -220,7 +220,8 @@ class OraclePlanner(SearchPlanner):
         res = scenario.resolution
         views = []
         angles = 2.0 * math.pi * np.arange(cfg.n_azimuths) / cfg.n_azimuths
-        for solid in (*scenario.trees, *scenario.crowns):
+        solids: tuple[Tree | Crown, ...] = (*scenario.trees, *scenario.crowns)
+        for solid in solids:
             cx, cy, z0, z1, boundary = _solid_shape(solid)
             n_levels = max(1, math.ceil((z1 - z0) / cfg.level_spacing - 1e-9))
             levels = [z0 + (k + 0.5) * (z1 - z0) / n_levels for k in range(n_levels)]
@@ -248,7 +249,8 @@ class OraclePlanner(SearchPlanner):
         blocked = World(bare).labels != FREE
         taken = np.zeros_like(blocked)
         slot_sets, weights = [], []
-        for solid in (*scenario.trees, *scenario.crowns):
+        solids: tuple[Tree | Crown, ...] = (*scenario.trees, *scenario.crowns)
+        for solid in solids:
             slots = surface_slots(solid_region(solid, res), blocked)
             slots = slots[~taken[slots[:, 0], slots[:, 1], slots[:, 2]]]
             if slots.shape[0] == 0:
@@ -284,7 +286,10 @@ class OraclePlanner(SearchPlanner):
             route = roadmap.route(a, b)
             if not route:  # unreachable (never selected: its cost is infinite)
                 break
-            poses += [Pose(*(float(v) for v in nodes[k, :3]), float(nodes[b, 3])) for k in route]
+            yaw = float(nodes[b, 3])
+            poses += [
+                Pose(float(nodes[k, 0]), float(nodes[k, 1]), float(nodes[k, 2]), yaw) for k in route
+            ]
         return poses
 
 

@@ -215,7 +215,7 @@ class RIGTreePlanner(SearchPlanner):
         for k in np.flatnonzero(~pruned):
             if gp.size >= cfg.max_nodes:
                 break
-            v = gp.add(int(parents[k]), poses[k], ev, k)
+            v = gp.add(int(parents[k]), poses[k], ev, int(k))
             self._cost[v] = cost[k]
             self._info[v] = info[k]
             self._closed[v] = (

@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ def load_waypoints(path: str | Path) -> list[Pose]:
     """Read and validate a waypoint file (UTF-8 text; every failure is a PathFileError)."""
     path = Path(path)
     text = read_utf8(path, PathFileError, "path file")
-    rows: list[list[object]]
+    rows: list[Any]  # validated row by row below
     if path.suffix.lower() == ".json":
         try:
             data = json.loads(text)
@@ -62,7 +63,7 @@ def load_waypoints(path: str | Path) -> list[Pose]:
         if any(isinstance(v, bool) for v in row):
             raise PathFileError(f"{where}: values must be numbers, got {row}")
         try:
-            vals = [float(v) for v in row]  # type: ignore[arg-type]
+            vals = [float(v) for v in row]
         except (TypeError, ValueError):
             raise PathFileError(f"{where}: values must be numbers, got {row}") from None
         except OverflowError:  # a JSON integer beyond the float range

@@ -127,7 +127,16 @@ _BOX_TRIANGLES = (
 )
 """The 12 triangles of a box's faces, as indices into :func:`_box_corners`."""
 _CORNER_BITS = (np.arange(8)[:, None] >> np.arange(3)[None, :]) & 1
-_BOX_EDGES = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7))
+_BOX_EDGES: tuple[tuple[int, int], ...] = (
+    (0, 1),
+    (2, 3),
+    (4, 5),
+    (6, 7),
+    (0, 2),
+    (1, 3),
+    (4, 6),
+    (5, 7),
+)
 _BOX_EDGES += ((0, 4), (1, 5), (2, 6), (3, 7))
 _PLAY_ARGS = {"frame": {"duration": FRAME_MS, "redraw": True}, "transition": {"duration": 0}}
 
@@ -167,7 +176,7 @@ class StepRecord:
             discovered=mission.discovered.copy(),
             positions=graph.poses[:n_valid:n_yaws, :3].copy(),
             value=mean.reshape(-1, n_yaws).max(axis=1),
-            reachable=graph.legal[:n_valid].reshape(-1, n_yaws).any(axis=1),
+            reachable=np.asarray(graph.legal[:n_valid].reshape(-1, n_yaws).any(axis=1)),
             budget_used=float(mission.budget_used),
             steps=int(mission.steps),
         )
@@ -237,7 +246,7 @@ def mission_figure(record: MissionRecord, title: str | None = None) -> dict[str,
     static = [*_world_traces(world), *_path_traces(steps), *_curve_traces(steps)]
     styles = _step_styles(world)
     first = len(static)
-    frames = [
+    frames: list[dict[str, Any]] = [
         {
             "name": str(i),
             "data": _step_data(record, i),

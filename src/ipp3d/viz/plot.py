@@ -370,6 +370,7 @@ def _setup_axes(ax: Axes3D, metric_scale: Sequence[float] | None) -> None:
     ax.set_zlim(0.0, 1.0)
     ax.view_init(elev=VIEW_ELEVATION, azim=VIEW_AZIMUTH)
     setters = (ax.set_xlabel, ax.set_ylabel, ax.set_zlabel)
+    aspect: tuple[float, ...]
     if metric_scale is None:
         aspect = (1.0, 1.0, 1.0)
         for name, set_label in zip("xyz", setters, strict=True):

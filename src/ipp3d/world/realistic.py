@@ -167,5 +167,5 @@ def _place_apples(
         if leftover > len(rest):
             raise ValueError(f"the crowns have room for only {len(chosen) + len(rest)} apples")
         extra = rng.choice(len(rest), size=leftover, replace=False)
-        chosen += [tuple(int(a) for a in v) for v in rest[np.sort(extra)]]
+        chosen += [(int(v[0]), int(v[1]), int(v[2])) for v in rest[np.sort(extra)]]
     return voxel_centre(np.array(chosen, dtype=np.int64).reshape(-1, 3), scenario.resolution)

@@ -139,7 +139,7 @@ class Scenario:
             hi = _vector(o["max"], 3, f"{where}.max")
             if any(a >= b for a, b in zip(lo, hi, strict=True)):
                 raise ScenarioError(f"{where}: min must be < max on every axis")
-            obstacles.append(Obstacle(tuple(lo), tuple(hi)))
+            obstacles.append(Obstacle(_triple(lo), _triple(hi)))
         crowns = []
         for i, c in enumerate(_list(data.get("crowns", []), f"{source}: crowns")):
             where = f"{source}: crowns[{i}]"
@@ -148,7 +148,7 @@ class Scenario:
             radii = _vector(c["radii"], 3, f"{where}.radii")
             if min(radii) <= 0:
                 raise ScenarioError(f"{where}: radii must be > 0 on every axis")
-            crowns.append(Crown(tuple(center3), tuple(radii)))
+            crowns.append(Crown(_triple(center3), _triple(radii)))
         targets = []
         for i, p in enumerate(_list(data.get("targets", []), f"{source}: targets")):
             targets.append(_vector(p, 3, f"{source}: targets[{i}]"))
@@ -342,6 +342,11 @@ def _vector(value: Any, n: int, where: str) -> list[float]:
     if not isinstance(value, list | tuple) or len(value) != n:
         raise ScenarioError(f"{where}: expected a list of {n} numbers, got {_brief(value)}")
     return [_number(v, where) for v in value]
+
+
+def _triple(v: list[float]) -> tuple[float, float, float]:
+    """A 3-vector from :func:`_vector` (already checked to have 3 entries) as a tuple."""
+    return (v[0], v[1], v[2])
 
 
 def _list(value: Any, where: str) -> list[Any]:
