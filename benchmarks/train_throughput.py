@@ -1,11 +1,11 @@
 """Training throughput: environment interactions per second of each rollout backend.
 
-Collects the same batch of training episodes (K = 20, budget 7-9, grid worlds) with an
-untrained policy on 1 and 2 local worker processes and on 2 Ray actors (Ray started
-locally with ``ray.init(num_cpus=2)``), after a warm-up batch that absorbs process start
-and JIT compilation, and prints interactions/s and the ratios to 1 local worker. It also
-times one PPO learning phase (8 epochs, minibatch 64) on the collected batch, the other
-half of an update.
+Collects the same batch of training episodes (the Gym env on grid worlds, K = 20, budget
+7-9) with an untrained policy on 1 and 2 local worker processes and on 2 Ray actors (Ray
+started locally with ``ray.init(num_cpus=2)``), after a warm-up batch that absorbs
+process start and JIT compilation, and prints interactions/s and the ratios to 1 local
+worker. It also times one PPO learning phase (8 epochs, minibatch 64) on the collected
+batch, the other half of an update.
 
     .venv/bin/python benchmarks/train_throughput.py [--episodes 12] [--json out.json]
 """
@@ -19,15 +19,14 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from ipp3d.policy.ppo import TrainConfig, Trainer, make_batch
-from ipp3d.policy.rollout import MissionEnvFactory
+from ipp3d.policy.ppo import TrainConfig, Trainer, make_batch, make_env_factory
 
 WARMUP_EPISODES = 2
 
 
 def measure(config: TrainConfig, workers: int, use_ray: bool, episodes: int) -> dict:
     """Interactions/s of one batch of ``episodes`` after a warm-up batch."""
-    factory = MissionEnvFactory(config.mission, config.episode)
+    factory = make_env_factory(config)
     trainer = Trainer(
         config.replace(episodes_per_update=WARMUP_EPISODES),
         factory,

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from gymnasium.utils.env_checker import check_env
 
 from ipp3d.cli.train_cmd import greedy_teacher
 from ipp3d.errors import CheckpointError, ConfigError
@@ -23,8 +24,8 @@ from ipp3d.policy.ppo import (
     snapshot_path,
     train,
 )
-from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory
-from ipp3d.policy.toy import ToyConfig
+from ipp3d.policy.rollout import EpisodeConfig, TrainingEnvFactory
+from ipp3d.policy.toy import ToyConfig, ToyEnv
 from ipp3d.policy.workers import InProcessBackend
 
 SMALL_NET = PolicyConfig(embed_dim=32, n_heads=2, ff_dim=64)
@@ -63,7 +64,7 @@ def tiny_mission_config(**changes: object) -> TrainConfig:
 
 
 def toy_trainer(config: TrainConfig) -> Trainer:
-    backend = InProcessBackend(TOY, config.policy, config.seed, config.episode.max_steps)
+    backend = InProcessBackend(TOY, config.policy, config.seed)
     return Trainer(config, TOY, backend=backend)
 
 
@@ -73,6 +74,10 @@ def test_gae_with_lambda_one_is_the_return_to_go() -> None:
     adv, ret = gae(rewards, values, 0.0, gamma=1.0, lam=1.0)
     np.testing.assert_allclose(ret, [6.0, 5.0, 3.0])
     np.testing.assert_allclose(adv, ret - values)
+
+
+def test_the_toy_task_is_a_gymnasium_env() -> None:
+    check_env(ToyEnv(TOY), skip_render_check=True)
 
 
 def test_ppo_improves_the_toy_task() -> None:
@@ -113,7 +118,7 @@ def test_one_iteration_with_ray_actors() -> None:
     ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
         config = tiny_mission_config()
-        factory = MissionEnvFactory(config.mission, config.episode)
+        factory = TrainingEnvFactory(config.mission, config.episode)
         ray_trainer = Trainer(config, factory, workers=1, use_ray=True)
         local = Trainer(config, factory, workers=0)
         try:

@@ -78,7 +78,7 @@ def toy_trainer(**changes: object) -> Trainer:
         ppo=PPOConfig(lr=3e-3, epochs=2, minibatch=16),
         policy=SMALL_NET,
     ).replace(**changes)
-    backend = InProcessBackend(TOY, config.policy, config.seed, config.episode.max_steps)
+    backend = InProcessBackend(TOY, config.policy, config.seed)
     return Trainer(config, TOY, backend=backend)
 
 
@@ -215,6 +215,12 @@ def test_shipped_run_folders_still_resume(run: str, update: int) -> None:
     trainer = Trainer(config.replace(workers=0, tensorboard=False))
     trainer.resume(folder / "checkpoint")
     assert trainer.counters()["update"] == update
+    # and it trains on: one short update of the restored state on the Gym env
+    short = config.replace(workers=0, episodes_per_update=1, ppo=config.ppo.replace(epochs=1))
+    trainer.config = short
+    row = trainer.update()
+    assert row["update"] == update + 1
+    assert row["episodes"] == trainer.counters()["episodes"]
 
 
 # -- 3. SIGINT / SIGTERM save a checkpoint -------------------------------------------------

@@ -42,7 +42,8 @@ class DynamicGraphIPPEnv(gym.Env):
     (``[remaining / B, B]`` float32).
 
     ## Rewards
-    ``alpha * r_e + delta * r_u`` (SPEC section 4); ``info`` carries both parts.
+    ``alpha * r_e + delta * r_u`` (SPEC section 4); ``info`` carries the step's parts as
+    ``reward_exploration`` (``r_e``) and ``reward_targets`` (``r_u``).
 
     ## Starting State
     The scenario's start pose after a 360-degree scan; a new world per episode (drawn
@@ -59,6 +60,11 @@ class DynamicGraphIPPEnv(gym.Env):
     (:class:`MissionConfig`; the family's own config comes from
     :meth:`~MissionConfig.world_config`), ``budget_range`` (low, high), ``world_seed``,
     ``scenario_file``.
+
+    ## Attributes
+    ``mission``: the :class:`~ipp3d.mission.Mission` being flown (``None`` before the
+    first reset). Training reads the policy's extra inputs from it (valid nodes, the
+    current-pose node, ``mu_th``) and the warm start's teacher plans on it.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -96,14 +102,15 @@ class DynamicGraphIPPEnv(gym.Env):
         self.mission: Mission | None = None
         self._env_steps = 0
 
+    def draw_world_seed(self) -> int:
+        """A world seed from the env's generator, in ``[TRAINING_SEED0, SEED_BOUND)``:
+        never a seed kept for evaluation."""
+        return int(self.np_random.integers(TRAINING_SEED0, SEED_BOUND))
+
     def _world(self) -> World:
         if self._fixed_world is not None:
             return self._fixed_world
-        seed = (
-            self.world_seed
-            if self.world_seed is not None
-            else int(self.np_random.integers(TRAINING_SEED0, SEED_BOUND))
-        )
+        seed = self.world_seed if self.world_seed is not None else self.draw_world_seed()
         return World(make_scenario(self.scenario, seed, self._world_config))
 
     def _obs(self) -> dict[str, np.ndarray]:

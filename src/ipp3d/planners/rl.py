@@ -69,22 +69,13 @@ def _load(path: str, mtime_ns: int) -> Any:
 
     from ipp3d.graph.features import N_NODE_FEATURES
     from ipp3d.policy.checkpoint import load_policy
-    from ipp3d.policy.network import PolicyInput
+    from ipp3d.policy.inputs import Observation, policy_input
 
     policy = load_policy(Path(path))
-    h, c = policy.initial_state()
-    legal = torch.ones(1, _WARMUP_NODES, dtype=torch.bool)
-    dummy = PolicyInput(
-        torch.zeros(1, _WARMUP_NODES, N_NODE_FEATURES),
-        legal,
-        legal,
-        torch.zeros(1, dtype=torch.long),
-        torch.zeros(1),
-        h,
-        c,
-    )
+    legal = np.ones(_WARMUP_NODES, dtype=np.bool_)
+    nodes = np.zeros((_WARMUP_NODES, N_NODE_FEATURES), dtype=np.float32)
     with torch.no_grad():
-        policy(dummy)
+        policy(policy_input(Observation(nodes, legal, legal, 0, 0.0), *policy.initial_state()))
     return policy
 
 
@@ -122,7 +113,7 @@ class RLPlanner(Planner):
         import torch
 
         torch.set_num_threads(self.config.threads)
-        from ipp3d.policy import inputs, rollout  # noqa: F401  (imported before planning)
+        from ipp3d.policy import inputs  # noqa: F401  (imported before planning)
 
         path = resolve_checkpoint(self.config.checkpoint, self.config.model)
         if not path.is_file():
@@ -138,10 +129,9 @@ class RLPlanner(Planner):
     def plan(self, mission: Mission) -> Decision:
         import torch
 
-        from ipp3d.policy.inputs import observe
-        from ipp3d.policy.rollout import to_input
+        from ipp3d.policy.inputs import observe, policy_input
 
         with torch.no_grad():
-            out = self.policy(to_input(observe(mission), *self._state))
+            out = self.policy(policy_input(observe(mission), *self._state))
         self._state = (out.h, out.c)
         return int(torch.argmax(out.log_probs[0]))

@@ -28,9 +28,9 @@ import torch
 
 from ipp3d.config import Config, require
 from ipp3d.mission.mission import Mission
-from ipp3d.policy.inputs import Observation
+from ipp3d.policy.inputs import Observation, policy_input, stack
 from ipp3d.policy.network import AttentionPolicy, PolicyInput
-from ipp3d.policy.rollout import MissionEnv
+from ipp3d.policy.rollout import TrainingEnvFactory, reset_seed
 from ipp3d.seeding import DEMO_STREAM, stream
 
 
@@ -75,21 +75,27 @@ class Demo(NamedTuple):
 
 
 def collect_demos(
-    env: MissionEnv, config: ImitationConfig, run_seed: int, gamma: float, teacher: Teacher
+    factory: TrainingEnvFactory,
+    config: ImitationConfig,
+    run_seed: int,
+    gamma: float,
+    teacher: Teacher,
 ) -> list[Demo]:
-    """Fly ``config.episodes`` missions with ``teacher``; returns-to-go use ``gamma``."""
+    """Fly ``config.episodes`` missions of the training env with ``teacher``; returns-to-go
+    use ``gamma``. Demonstration ``i`` resets the env from ``DEMO_STREAM`` item ``i``."""
+    env = factory.build()
     demos = []
     for i in range(config.episodes):
-        obs = env.reset(stream(run_seed, DEMO_STREAM, i))
+        env_obs, _ = env.reset(seed=reset_seed(stream(run_seed, DEMO_STREAM, i)))
         observations, actions, rewards = [], [], []
-        done = False
-        while not done and len(actions) < env.episode.max_steps:
+        terminated = truncated = False
+        while not (terminated or truncated):
             assert env.mission is not None
             action = int(teacher(env.mission))
-            observations.append(obs)
+            observations.append(factory.observe(env, env_obs))
             actions.append(action)
-            obs, reward, done, _ = env.step(action)
-            rewards.append(reward)
+            env_obs, reward, terminated, truncated, _ = env.step(action)
+            rewards.append(float(reward))
         ret = np.zeros(len(rewards), dtype=np.float32)
         running = 0.0
         for t in range(len(rewards) - 1, -1, -1):
@@ -101,16 +107,7 @@ def collect_demos(
 
 def _step_input(demos: list[Demo], t: int, h: torch.Tensor, c: torch.Tensor) -> PolicyInput:
     # finished episodes repeat their last observation (masked out of the loss)
-    obs = [d.obs[min(t, len(d.obs) - 1)] for d in demos]
-    return PolicyInput(
-        torch.from_numpy(np.stack([o.nodes for o in obs])),
-        torch.from_numpy(np.stack([o.valid for o in obs])),
-        torch.from_numpy(np.stack([o.legal for o in obs])),
-        torch.tensor([o.current for o in obs]),
-        torch.tensor([o.mu_th for o in obs], dtype=torch.float32),
-        h,
-        c,
-    )
+    return policy_input(stack([d.obs[min(t, len(d.obs) - 1)] for d in demos]), h, c)
 
 
 def clone(
@@ -159,7 +156,7 @@ def clone(
 
 def warm_start(
     policy: AttentionPolicy,
-    env: MissionEnv,
+    factory: TrainingEnvFactory,
     config: ImitationConfig,
     run_seed: int,
     gamma: float,
@@ -167,6 +164,6 @@ def warm_start(
     teacher: Teacher,
 ) -> list[dict[str, float]]:
     """Collect ``teacher``'s demonstrations and clone them into ``policy``."""
-    demos = collect_demos(env, config, run_seed, gamma, teacher)
+    demos = collect_demos(factory, config, run_seed, gamma, teacher)
     policy.train()
     return clone(policy, demos, config, generator)

@@ -1,33 +1,37 @@
 """PPO for the attention policy (SPEC section 7), CleanRL-style and resumable.
 
+Read top to bottom: the config (:class:`PPOConfig`, :class:`TrainConfig`), the envs
+(:func:`make_env_factory`: the Gym env on training worlds), the rollout (whole episodes
+from the backend of :mod:`ipp3d.policy.workers`), the advantages (:func:`gae`,
+:func:`make_batch`), the update (:func:`ppo_loss`, :func:`learn`), the log row
+(:func:`metrics_row`), then :class:`Trainer`, which owns the network, optimizer,
+schedule, minibatch generator and step counters, and :func:`train`, which runs a whole
+run folder with logs and checkpoints.
+
 One *update* collects ``episodes_per_update`` whole episodes (the parallel environments)
 with the current policy, computes GAE advantages (``gamma``, ``gae_lambda``), then runs
 ``epochs`` passes of clipped-surrogate PPO over shuffled minibatches. The LSTM is
 trained one step at a time from the stored state entering each step. The learning rate
 decays by ``lr_decay`` every ``lr_decay_every`` updates.
 
-:class:`Trainer` owns the network, optimizer, schedule, minibatch generator and step
-counters; :meth:`Trainer.save` / :meth:`Trainer.resume` round-trip all of them so that a
-resumed run produces exactly the updates the uninterrupted one would have.
-
-:func:`train` runs a whole run folder. Resuming checks the requested config against the
-run's own ``config.yaml``: only the fields of :data:`RESUME_MUTABLE_FIELDS` may change.
-A first SIGINT or SIGTERM lets the current update finish, writes a checkpoint and raises
-:class:`TrainingInterrupted`; a second one stops at once (the last checkpoint stays).
-A warm start (``imitation.episodes > 0``) needs its teacher passed in, e.g.
+:meth:`Trainer.save` / :meth:`Trainer.resume` round-trip the whole training state so
+that a resumed run produces exactly the updates the uninterrupted one would have.
+Resuming checks the requested config against the run's own ``config.yaml``: only the
+fields of :data:`RESUME_MUTABLE_FIELDS` may change. A first SIGINT or SIGTERM lets the
+current update finish, writes a checkpoint and raises :class:`TrainingInterrupted`; a
+second one stops at once (the last checkpoint stays). A warm start
+(``imitation.episodes > 0``) needs its teacher passed in, e.g.
 ``train(config, out, teacher=greedy_teacher)`` with
 :func:`ipp3d.cli.train_cmd.greedy_teacher` (see :mod:`ipp3d.policy.imitation`).
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import os
 import signal
 import threading
 import time
-import warnings
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -56,9 +60,11 @@ from ipp3d.policy.checkpoint import (
     write_checkpoint,
 )
 from ipp3d.policy.imitation import ImitationConfig, TeacherFactory, warm_start
+from ipp3d.policy.inputs import concat, policy_input
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
-from ipp3d.policy.rollout import EpisodeConfig, MissionEnvFactory, Trajectory
-from ipp3d.policy.workers import Backend, EnvFactory, make_backend, to_numpy_weights
+from ipp3d.policy.rollout import EnvFactory, EpisodeConfig, TrainingEnvFactory, Trajectory
+from ipp3d.policy.run_log import METRIC_COLUMNS, RunLogger, Warn, warn_runtime
+from ipp3d.policy.workers import Backend, make_backend, to_numpy_weights
 from ipp3d.seeding import (
     IMITATION_SEED_OFFSET,
     MINIBATCH_SEED_OFFSET,
@@ -68,28 +74,29 @@ from ipp3d.seeding import (
     torch_seed,
 )
 
-METRIC_COLUMNS = (
-    "update",
-    "env_steps",
-    "episodes",
-    "wall_s",
-    "steps_per_s",
-    "return_mean",
-    "discovered_pct_mean",
-    "episode_length_mean",
-    "reward_exploration_mean",
-    "reward_targets_mean",
-    "collisions",
-    "policy_loss",
-    "value_loss",
-    "entropy",
-    "approx_kl",
-    "clip_frac",
-    "explained_variance",
-    "lr",
-)
+__all__ = [
+    "METRIC_COLUMNS",
+    "PPOConfig",
+    "RolloutBatch",
+    "TrainConfig",
+    "Trainer",
+    "TrainingInterrupted",
+    "gae",
+    "learn",
+    "make_batch",
+    "make_env_factory",
+    "metrics_row",
+    "ppo_loss",
+    "train",
+]
+
+ADV_EPS = 1e-8
+"""Added to the advantages' standard deviation when they are standardised."""
+LOSS_STATS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
+"""Per-minibatch statistics of the update, averaged into the metrics row."""
 
 
+# -- 1. config ----------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class PPOConfig(Config):
     """PPO hyperparameters (SPEC section 7 defaults)."""
@@ -169,6 +176,14 @@ class TrainConfig(Config):
         require(self.checkpoint_every_s > 0, "checkpoint_every_s must be > 0")
 
 
+# -- 2. envs ------------------------------------------------------------------------------
+def make_env_factory(config: TrainConfig) -> TrainingEnvFactory:
+    """The training envs: the Gym env on ``config.episode`` worlds and budgets."""
+    return TrainingEnvFactory(config.mission, config.episode)
+
+
+# -- 3. rollout: whole episodes from the backend (see Trainer.collect) ---------------------
+# -- 4. advantages ------------------------------------------------------------------------
 def gae(
     rewards: np.ndarray, values: np.ndarray, last_value: float, gamma: float, lam: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -182,12 +197,6 @@ def gae(
         adv[t] = running
         next_value = values[t]
     return adv, adv + values
-
-
-def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
-    """``1 - Var[target - pred] / Var[target]`` (nan when the target is constant)."""
-    var = float(np.var(target))
-    return float("nan") if var == 0 else 1.0 - float(np.var(target - pred)) / var
 
 
 @dataclasses.dataclass
@@ -217,9 +226,7 @@ def make_batch(trajs: list[Trajectory], ppo: PPOConfig) -> RolloutBatch:
     def cat(name: str) -> torch.Tensor:
         return torch.from_numpy(np.concatenate([getattr(t, name) for t in trajs]))
 
-    inputs = PolicyInput(
-        cat("nodes"), cat("valid"), cat("legal"), cat("current"), cat("mu_th"), cat("h"), cat("c")
-    )
+    inputs = policy_input(concat([t.obs for t in trajs]), cat("h"), cat("c"))
     return RolloutBatch(
         inputs,
         cat("actions"),
@@ -230,12 +237,90 @@ def make_batch(trajs: list[Trajectory], ppo: PPOConfig) -> RolloutBatch:
     )
 
 
-def _index(x: PolicyInput, idx: torch.Tensor) -> PolicyInput:
-    return PolicyInput(*(t[idx] for t in x))
+# -- 5. update ----------------------------------------------------------------------------
+def ppo_loss(
+    policy: AttentionPolicy, batch: RolloutBatch, idx: torch.Tensor, ppo: PPOConfig
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """The clipped-surrogate loss of minibatch ``idx`` and its statistics."""
+    out = policy(PolicyInput(*(t[idx] for t in batch.inputs)))
+    log_probs = out.log_probs
+    new_logp = log_probs.gather(1, batch.actions[idx, None]).squeeze(1)
+    log_ratio = new_logp - batch.log_probs[idx]
+    ratio = log_ratio.exp()
+    adv = batch.advantages[idx]
+    if ppo.normalize_advantages and idx.shape[0] > 1:
+        adv = (adv - adv.mean()) / (adv.std() + ADV_EPS)
+    pg = -torch.min(ratio * adv, ratio.clamp(1 - ppo.clip, 1 + ppo.clip) * adv).mean()
+    v_loss = 0.5 * (out.value - batch.returns[idx]).pow(2).mean()
+    probs = log_probs.exp()
+    ent = -(probs * log_probs.masked_fill(probs == 0, 0.0)).sum(-1).mean()
+    loss = pg + ppo.value_coef * v_loss - ppo.entropy_coef * ent
+    with torch.no_grad():
+        stats = {
+            "policy_loss": float(pg),
+            "value_loss": float(v_loss),
+            "entropy": float(ent),
+            "approx_kl": float(((ratio - 1) - log_ratio).mean()),
+            "clip_frac": float(((ratio - 1).abs() > ppo.clip).float().mean()),
+        }
+    return loss, stats
 
 
+def learn(
+    policy: AttentionPolicy,
+    optimizer: torch.optim.Optimizer,
+    batch: RolloutBatch,
+    ppo: PPOConfig,
+    generator: torch.Generator,
+) -> dict[str, float]:
+    """``ppo.epochs`` passes of shuffled minibatches over ``batch``; mean statistics."""
+    policy.train()
+    stats: dict[str, list[float]] = {k: [] for k in LOSS_STATS}
+    for _ in range(ppo.epochs):
+        perm = torch.randperm(batch.size, generator=generator)
+        for start in range(0, batch.size, ppo.minibatch):
+            loss, step_stats = ppo_loss(policy, batch, perm[start : start + ppo.minibatch], ppo)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), ppo.max_grad_norm)
+            optimizer.step()
+            for k, v in step_stats.items():
+                stats[k].append(v)
+    policy.eval()
+    return {k: float(np.mean(v)) for k, v in stats.items()}
+
+
+# -- 6. log -------------------------------------------------------------------------------
+def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
+    """``1 - Var[target - pred] / Var[target]`` (nan when the target is constant)."""
+    var = float(np.var(target))
+    return float("nan") if var == 0 else 1.0 - float(np.var(target - pred)) / var
+
+
+def metrics_row(
+    trajs: list[Trajectory], batch: RolloutBatch, stats: dict[str, float]
+) -> dict[str, float]:
+    """The episode and loss columns of one update's metrics row (the trainer adds its
+    counters, timing and learning rate)."""
+
+    def mean(key: str) -> float:
+        return float(np.mean([t.info.get(key, 0.0) for t in trajs]))
+
+    return {
+        "return_mean": mean("return"),
+        "discovered_pct_mean": mean("discovered_pct"),
+        "episode_length_mean": mean("length"),
+        "reward_exploration_mean": mean("reward_exploration"),
+        "reward_targets_mean": mean("reward_targets"),
+        "collisions": float(sum(t.info.get("collisions", 0.0) for t in trajs)),
+        **stats,
+        "explained_variance": explained_variance(batch.values.numpy(), batch.returns.numpy()),
+    }
+
+
+# -- the trainer: rollout -> advantages -> update -> log, and its checkpoints -------------
 class Trainer:
-    """PPO training state and loop; see the module docstring."""
+    """PPO training state and one update at a time; see the module docstring."""
 
     def __init__(
         self,
@@ -248,7 +333,7 @@ class Trainer:
     ) -> None:
         self.config = config
         torch.set_num_threads(config.torch_threads)
-        self.factory = factory or MissionEnvFactory(config.mission, config.episode)
+        self.factory = factory or make_env_factory(config)
         base_seed = torch_seed(stream(config.seed, TORCH_STREAM))
         init_gen = torch.Generator().manual_seed(base_seed)
         with torch.random.fork_rng(devices=[]):
@@ -266,28 +351,26 @@ class Trainer:
         self.wall_s = 0.0
         n = config.workers if workers is None else workers
         self.backend = backend or make_backend(
-            self.factory,
-            config.policy,
-            config.seed,
-            config.episode.max_steps,
-            n,
-            ray_address,
-            use_ray,
+            self.factory, config.policy, config.seed, n, ray_address, use_ray
         )
 
     def warm_start(self, teacher: TeacherFactory) -> list[dict[str, float]]:
         """Behaviour-clone the demonstrator ``teacher`` builds from ``config.imitation``."""
         cfg = self.config
-        env = MissionEnvFactory(cfg.mission, cfg.episode).build()
         gen = torch.Generator().manual_seed(self._imitation_seed)
         demonstrator = teacher(cfg.imitation)
         history = warm_start(
-            self.policy, env, cfg.imitation, cfg.seed, cfg.ppo.gamma, gen, demonstrator
+            self.policy,
+            make_env_factory(cfg),
+            cfg.imitation,
+            cfg.seed,
+            cfg.ppo.gamma,
+            gen,
+            demonstrator,
         )
         self.policy.eval()
         return history
 
-    # -- one update ----------------------------------------------------------------------
     def collect(self) -> list[Trajectory]:
         """Play the next ``episodes_per_update`` episodes with the current policy."""
         first = self.episodes
@@ -296,40 +379,7 @@ class Trainer:
 
     def learn(self, batch: RolloutBatch) -> dict[str, float]:
         """PPO epochs over ``batch``; returns the mean loss statistics."""
-        ppo = self.config.ppo
-        self.policy.train()
-        stats: dict[str, list[float]] = {
-            k: [] for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
-        }
-        for _ in range(ppo.epochs):
-            perm = torch.randperm(batch.size, generator=self.generator)
-            for start in range(0, batch.size, ppo.minibatch):
-                idx = perm[start : start + ppo.minibatch]
-                out = self.policy(_index(batch.inputs, idx))
-                log_probs = out.log_probs
-                new_logp = log_probs.gather(1, batch.actions[idx, None]).squeeze(1)
-                ratio = (new_logp - batch.log_probs[idx]).exp()
-                adv = batch.advantages[idx]
-                if ppo.normalize_advantages and idx.shape[0] > 1:
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                pg = -torch.min(ratio * adv, ratio.clamp(1 - ppo.clip, 1 + ppo.clip) * adv).mean()
-                v_loss = 0.5 * (out.value - batch.returns[idx]).pow(2).mean()
-                probs = log_probs.exp()
-                ent = -(probs * log_probs.masked_fill(probs == 0, 0.0)).sum(-1).mean()
-                loss = pg + ppo.value_coef * v_loss - ppo.entropy_coef * ent
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), ppo.max_grad_norm)
-                self.optimizer.step()
-                with torch.no_grad():
-                    log_ratio = new_logp - batch.log_probs[idx]
-                    stats["approx_kl"].append(float(((ratio - 1) - log_ratio).mean()))
-                    stats["clip_frac"].append(float(((ratio - 1).abs() > ppo.clip).float().mean()))
-                stats["policy_loss"].append(float(pg.detach()))
-                stats["value_loss"].append(float(v_loss.detach()))
-                stats["entropy"].append(float(ent.detach()))
-        self.policy.eval()
-        return {k: float(np.mean(v)) for k, v in stats.items()}
+        return learn(self.policy, self.optimizer, batch, self.config.ppo, self.generator)
 
     def update(self) -> dict[str, float]:
         """Collect, learn, step the schedule; returns this update's metrics row."""
@@ -344,28 +394,16 @@ class Trainer:
         self.env_steps += batch.size
         dt = time.perf_counter() - t0
         self.wall_s += dt
-
-        def mean(key: str) -> float:
-            return float(np.mean([t.info.get(key, 0.0) for t in trajs]))
-
         return {
             "update": self.update_count,
             "env_steps": self.env_steps,
             "episodes": self.episodes,
             "wall_s": round(self.wall_s, 3),
             "steps_per_s": batch.size / dt,
-            "return_mean": mean("return"),
-            "discovered_pct_mean": mean("discovered_pct"),
-            "episode_length_mean": mean("length"),
-            "reward_exploration_mean": mean("reward_exploration"),
-            "reward_targets_mean": mean("reward_targets"),
-            "collisions": float(sum(t.info.get("collisions", 0.0) for t in trajs)),
-            **stats,
-            "explained_variance": explained_variance(batch.values.numpy(), batch.returns.numpy()),
+            **metrics_row(trajs, batch, stats),
             "lr": lr,
         }
 
-    # -- checkpoints ---------------------------------------------------------------------
     def counters(self) -> dict[str, int]:
         """Step counters stored with every checkpoint."""
         return {
@@ -426,88 +464,7 @@ class Trainer:
         self.backend.close()
 
 
-Warn = Callable[[str], None]
-"""Receives a one-line warning message."""
-
-
-def _warn(message: str) -> None:
-    warnings.warn(message, RuntimeWarning, stacklevel=3)
-
-
-def _metric_problem(fields: dict[str | None, Any]) -> str | None:
-    """Why ``fields`` is not a complete metrics row (None if it is one)."""
-    if None in fields:
-        return "more fields than columns"
-    for key in METRIC_COLUMNS:
-        value = fields.get(key)
-        if not isinstance(value, str):
-            return f"no {key} field"
-        try:
-            float(value)
-        except ValueError:
-            return f"{key}={value!r} is not a number"
-    if not fields["update"].isdigit():
-        return f"update={fields['update']!r} is not an update number"
-    return None
-
-
-def read_metric_rows(path: Path, last_update: int, warn: Warn = _warn) -> list[dict[str, str]]:
-    """The rows of ``metrics.csv`` up to ``last_update``; a row cut short or holding a
-    field that is not a number is dropped with a warning, like a partial last line."""
-    kept: list[dict[str, str]] = []
-    with Path(path).open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        header = reader.fieldnames or []
-        if header and not set(METRIC_COLUMNS) <= set(header):
-            raise ConfigError(
-                f"{path}: header lacks {', '.join(c for c in METRIC_COLUMNS if c not in header)}"
-                "; not a metrics log of this trainer (move it away to start a new one)"
-            )
-        for fields in reader:
-            problem = _metric_problem(fields)
-            if problem is not None:
-                warn(f"{path} line {reader.line_num}: dropped an unreadable row ({problem})")
-            elif int(fields["update"]) <= last_update:
-                kept.append({k: fields[k] for k in METRIC_COLUMNS})
-    return kept
-
-
-class RunLogger:
-    """``metrics.csv`` (kept in step with the checkpoint on resume) and TensorBoard."""
-
-    def __init__(
-        self, out: Path, tensorboard: bool, resume_update: int = 0, warn: Warn = _warn
-    ) -> None:
-        self.path = Path(out) / "metrics.csv"
-        rows: list[dict[str, str]] = []
-        if resume_update and self.path.is_file():
-            rows = read_metric_rows(self.path, resume_update, warn)
-        write_csv(self.path, METRIC_COLUMNS, rows)  # a resumed run drops later rows
-        self.writer: Any = None
-        if tensorboard:
-            from torch.utils.tensorboard import SummaryWriter
-
-            self.writer = SummaryWriter(str(Path(out) / "tb"), purge_step=resume_update + 1)
-
-    def log(self, row: dict[str, float]) -> None:
-        """Append one update's metrics."""
-        with self.path.open("a", newline="") as fh:
-            csv.DictWriter(fh, fieldnames=METRIC_COLUMNS, lineterminator="\n").writerow(
-                {k: row[k] for k in METRIC_COLUMNS}
-            )
-        if self.writer is not None:
-            step = int(row["env_steps"])
-            for k in METRIC_COLUMNS[3:]:
-                group = "reward" if k.startswith(("reward", "return")) else "train"
-                self.writer.add_scalar(f"{group}/{k}", row[k], step)
-            self.writer.flush()
-
-    def close(self) -> None:
-        """Close the TensorBoard writer."""
-        if self.writer is not None:
-            self.writer.close()
-
-
+# -- 7. run folder: log and checkpoint ---------------------------------------------------
 SNAPSHOT_DIR = "snapshots"
 """Run sub-folder of the per-checkpoint policy snapshots."""
 CHECKPOINT_DIR = "checkpoint"
@@ -659,7 +616,7 @@ def train(
     on_update: Callable[[Trainer, dict[str, float]], None] | None = None,
     factory: EnvFactory | None = None,
     use_ray: bool = False,
-    warn: Warn = _warn,
+    warn: Warn = warn_runtime,
     teacher: TeacherFactory | None = None,
 ) -> Trainer:
     """Train until ``config.total_steps``, checkpointing under ``out/checkpoint``.

@@ -1,12 +1,15 @@
-"""Episodes for training: environments, seeding and whole-episode rollouts.
+"""Training episodes on the Gymnasium env: per-episode seeding and whole-episode rollouts.
 
-An :class:`EpisodeEnv` is anything with ``reset(seed) -> Observation`` and
-``step(node) -> (Observation, reward, done, info)``. :class:`MissionEnv` flies missions
-on the training layout; :class:`ipp3d.policy.toy.ToyEnv` is a tiny task for tests.
+Training flies the users' environment, :class:`~ipp3d.mission.gym_env.DynamicGraphIPPEnv`
+(built by :class:`TrainingEnvFactory` from the run's mission and episode configs). An
+:class:`EnvFactory` builds the env and reads the policy's :class:`Observation` from the
+env's observation; :class:`ipp3d.policy.toy.ToyConfig` is the factory of a tiny task for
+tests.
 
 Every random choice of episode ``i`` of a run comes from ``episode_seed(run_seed, i)``:
-world, budget, graph sampling and the sampled actions. So a batch of episodes is the
-same whichever worker runs it, and a resumed run continues exactly.
+the env's ``reset(seed=...)`` (world, budget, graph sampling) and the sampled actions. So
+a batch of episodes is the same whichever worker runs it, and a resumed run continues
+exactly.
 """
 
 from __future__ import annotations
@@ -14,22 +17,29 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, NamedTuple, Protocol
 
+import gymnasium as gym
 import numpy as np
 import torch
 
 from ipp3d.config import Config, require
 from ipp3d.mission.config import MissionConfig
-from ipp3d.mission.mission import Mission
-from ipp3d.policy.inputs import Observation, observe
-from ipp3d.policy.network import AttentionPolicy, PolicyInput
-from ipp3d.seeding import EPISODE_STREAM, SEED_BOUND, TRAINING_SEED0, stream, torch_seed
-from ipp3d.world.families import make_scenario
-from ipp3d.world.world import World
+from ipp3d.mission.gym_env import DynamicGraphIPPEnv
+from ipp3d.policy.inputs import Observation, observe, policy_input, stack
+from ipp3d.policy.network import AttentionPolicy
+from ipp3d.seeding import EPISODE_STREAM, stream, torch_seed
+
+EnvObs = dict[str, np.ndarray]
+"""An observation of a training env (a Gymnasium ``Dict`` observation)."""
 
 
 def episode_seed(run_seed: int, episode: int) -> np.random.SeedSequence:
     """The seed sequence of episode ``episode`` of the run seeded ``run_seed``."""
     return stream(run_seed, EPISODE_STREAM, episode)
+
+
+def reset_seed(seed: np.random.SeedSequence) -> int:
+    """The integer ``reset(seed=...)`` takes, drawn from ``seed`` (non-negative)."""
+    return torch_seed(seed)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,79 +61,48 @@ class EpisodeConfig(Config):
         require(self.max_steps >= 1, "max_steps must be >= 1")
 
 
-class EpisodeEnv(Protocol):
-    """The interface rollouts need."""
+class EnvFactory(Protocol):
+    """A picklable recipe of training environments (sent to worker processes)."""
 
-    def reset(self, seed: np.random.SeedSequence) -> Observation:
-        """Start an episode whose every random choice comes from ``seed``."""
+    def build(self) -> gym.Env:
+        """A new Gymnasium environment with a ``Dict`` observation."""
         ...
 
-    def step(self, node: int) -> tuple[Observation, float, bool, dict[str, float]]:
-        """Take ``node``; returns the next observation, reward, terminated and info."""
+    def observe(self, env: gym.Env, obs: EnvObs) -> Observation:
+        """The policy's input for ``obs``, just returned by ``env``."""
         ...
 
 
 @dataclasses.dataclass(frozen=True)
-class MissionEnvFactory:
-    """Picklable recipe of :class:`MissionEnv` (sent to worker processes)."""
+class TrainingEnvFactory:
+    """The Gym env on freshly generated training worlds: ``episode.layout`` worlds drawn
+    from the reset seed (seeds >= ``TRAINING_SEED0``), budget uniform in
+    ``[budget_low, budget_high]``, truncated after ``episode.max_steps`` actions."""
 
     mission: MissionConfig
     episode: EpisodeConfig
 
-    def build(self) -> MissionEnv:
+    def build(self) -> DynamicGraphIPPEnv:
         """A new environment."""
-        return MissionEnv(self.mission, self.episode)
+        ep = self.episode
+        return DynamicGraphIPPEnv(
+            scenario=ep.layout,
+            config=self.mission.replace(max_steps=ep.max_steps),
+            budget_range=(ep.budget_low, ep.budget_high),
+        )
 
-
-class MissionEnv:
-    """A training mission on a freshly generated world per episode."""
-
-    def __init__(self, mission: MissionConfig, episode: EpisodeConfig) -> None:
-        self.mission_config = mission.replace(max_steps=episode.max_steps)
-        self.episode = episode
-        self.mission: Mission | None = None
-        self._parts: dict[str, float] = {}
-
-    def world_seed(self, rng: np.random.Generator) -> int:
-        """A training world seed, in ``[TRAINING_SEED0, SEED_BOUND)``: never an evaluation seed."""
-        return int(rng.integers(TRAINING_SEED0, SEED_BOUND))
-
-    def reset(self, seed: np.random.SeedSequence) -> Observation:
-        world_ss, mission_ss = seed.spawn(2)
-        rng = np.random.default_rng(world_ss)
-        layout = self.episode.layout
-        world_config = self.mission_config.world_config(layout)
-        world = World(make_scenario(layout, self.world_seed(rng), world_config))
-        budget = float(rng.uniform(self.episode.budget_low, self.episode.budget_high))
-        self.mission = Mission(world, self.mission_config, seed=mission_ss, budget=budget)
-        self._parts = {"exploration": 0.0, "targets": 0.0}
-        return observe(self.mission)
-
-    def step(self, node: int) -> tuple[Observation, float, bool, dict[str, float]]:
-        m = self.mission
-        assert m is not None
-        result = m.step(node)
-        self._parts["exploration"] += result.reward.exploration
-        self._parts["targets"] += result.reward.targets
-        info = {
-            "discovered_pct": m.discovered_pct,
-            "collisions": float(m.collisions),
-            "truncated": float(m.truncated and not m.terminated),
-            "reward_exploration": self._parts["exploration"],
-            "reward_targets": self._parts["targets"],
-        }
-        return observe(m), float(result.reward.total), m.terminated, info
+    def observe(self, env: gym.Env, obs: EnvObs) -> Observation:
+        """The mission's policy input, reusing the node features of ``obs``."""
+        mission = env.unwrapped.mission
+        assert mission is not None, "reset() first"
+        return observe(mission, obs["nodes"])
 
 
 class Trajectory(NamedTuple):
     """One episode, step-major arrays of length T (the LSTM state is the one before)."""
 
-    nodes: np.ndarray
-    """``T x L x F`` float32."""
-    valid: np.ndarray
-    legal: np.ndarray
-    current: np.ndarray
-    mu_th: np.ndarray
+    obs: Observation
+    """The policy's observations, stacked (``T x L x F`` nodes, ...)."""
     h: np.ndarray
     """``T x d`` float32 LSTM hidden state entering each step."""
     c: np.ndarray
@@ -138,69 +117,60 @@ class Trajectory(NamedTuple):
     """Final episode statistics (discovered %, reward parts, return, length)."""
 
 
-def to_input(obs: Observation, h: torch.Tensor, c: torch.Tensor) -> PolicyInput:
-    """A batch of one from a single observation."""
-    return PolicyInput(
-        torch.from_numpy(obs.nodes)[None],
-        torch.from_numpy(obs.valid)[None],
-        torch.from_numpy(obs.legal)[None],
-        torch.tensor([obs.current]),
-        torch.tensor([obs.mu_th], dtype=torch.float32),
-        h,
-        c,
-    )
+_SUMMED_INFO = ("reward_exploration", "reward_targets")
+"""Per-step ``info`` entries that the episode statistics sum over the episode."""
+_FINAL_INFO = ("discovered_pct", "collisions")
+"""``info`` entries that the episode statistics take from the last step."""
 
 
 @torch.no_grad()
 def run_episode(
-    policy: AttentionPolicy, env: EpisodeEnv, run_seed: int, episode: int, max_steps: int
+    policy: AttentionPolicy, env: gym.Env, factory: EnvFactory, run_seed: int, episode: int
 ) -> Trajectory:
-    """Play one whole episode, sampling actions from ``policy``."""
-    ss = episode_seed(run_seed, episode)
-    env_ss, action_ss = ss.spawn(2)
+    """Play one whole episode (until terminated or truncated), sampling from ``policy``."""
+    env_ss, action_ss = episode_seed(run_seed, episode).spawn(2)
     gen = torch.Generator().manual_seed(torch_seed(action_ss))
-    obs = env.reset(env_ss)
+    env_obs, info = env.reset(seed=reset_seed(env_ss))
+    obs = factory.observe(env, env_obs)
     h, c = policy.initial_state()
-    rows: dict[str, list[Any]] = {k: [] for k in Trajectory._fields[:11]}
-    info: dict[str, float] = {}
-    done = False
-    ret = 0.0
-    while not done and len(rows["actions"]) < max_steps:
-        x = to_input(obs, h, c)
-        out = policy(x)
+    rows: dict[str, list[Any]] = {k: [] for k in ("obs", "h", "c", "actions", "log_probs")}
+    values, rewards = [], []
+    totals = dict.fromkeys(_SUMMED_INFO, 0.0)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        out = policy(policy_input(obs, h, c))
         action = int(torch.multinomial(out.log_probs[0].exp(), 1, generator=gen))
-        for key, val in (
-            ("nodes", obs.nodes),
-            ("valid", obs.valid),
-            ("legal", obs.legal),
-            ("current", obs.current),
-            ("mu_th", obs.mu_th),
-            ("h", h[0].numpy()),
-            ("c", c[0].numpy()),
-            ("actions", action),
-            ("log_probs", float(out.log_probs[0, action])),
-            ("values", float(out.value[0])),
-        ):
-            rows[key].append(val)
-        obs, reward, done, info = env.step(action)
-        rows["rewards"].append(reward)
-        ret += reward
+        rows["obs"].append(obs)
+        rows["h"].append(h[0].numpy())
+        rows["c"].append(c[0].numpy())
+        rows["actions"].append(action)
+        rows["log_probs"].append(float(out.log_probs[0, action]))
+        values.append(float(out.value[0]))
+        env_obs, reward, terminated, truncated, info = env.step(action)
+        obs = factory.observe(env, env_obs)
+        rewards.append(float(reward))
+        for key in _SUMMED_INFO:
+            totals[key] += float(info.get(key, 0.0))
         h, c = out.h, out.c
     last_value = 0.0
-    if not done:  # truncated: bootstrap from the value of the state reached
-        last_value = float(policy(to_input(obs, h, c)).value[0])
-    info = {**info, "return": ret, "length": float(len(rows["actions"]))}
-    arrays = {
-        "nodes": np.stack(rows["nodes"]).astype(np.float32),
-        "valid": np.stack(rows["valid"]),
-        "legal": np.stack(rows["legal"]),
-        "current": np.asarray(rows["current"], dtype=np.int64),
-        "mu_th": np.asarray(rows["mu_th"], dtype=np.float32),
-        "h": np.stack(rows["h"]).astype(np.float32),
-        "c": np.stack(rows["c"]).astype(np.float32),
-        "actions": np.asarray(rows["actions"], dtype=np.int64),
-        "log_probs": np.asarray(rows["log_probs"], dtype=np.float32),
-        "values": np.asarray(rows["values"], dtype=np.float32),
-        "rewards": np.asarray(rows["rewards"], dtype=np.float32),
+    if not terminated:  # truncated: bootstrap from the value of the state reached
+        last_value = float(policy(policy_input(obs, h, c)).value[0])
+    stats = {k: float(info[k]) for k in _FINAL_INFO if k in info}
+    stats |= {
+        **totals,
+        "truncated": float(truncated and not terminated),
+        "return": float(sum(rewards)),
+        "length": float(len(rewards)),
     }
-    return Trajectory(**arrays, last_value=last_value, episode=episode, info=info)
+    return Trajectory(
+        obs=stack(rows["obs"]),
+        h=np.stack(rows["h"]).astype(np.float32),
+        c=np.stack(rows["c"]).astype(np.float32),
+        actions=np.asarray(rows["actions"], dtype=np.int64),
+        log_probs=np.asarray(rows["log_probs"], dtype=np.float32),
+        values=np.asarray(values, dtype=np.float32),
+        rewards=np.asarray(rewards, dtype=np.float32),
+        last_value=last_value,
+        episode=episode,
+        info=stats,
+    )

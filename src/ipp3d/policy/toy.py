@@ -1,16 +1,20 @@
 """A tiny masked pointer task for testing PPO in seconds (no mission, no world).
 
-Each step shows ``n_nodes`` nodes with random features, some padded and some illegal;
-the reward is the ``x`` feature of the chosen node, so the best policy points at the
-legal node with the largest ``x``. An episode lasts ``episode_steps`` steps. A uniform
-policy earns about 0.5 per step, the optimum about 0.8.
+:class:`ToyEnv` is a Gymnasium env: each step shows ``n_nodes`` nodes with random
+features, some padded and some illegal; the reward is the ``x`` feature of the chosen
+node, so the best policy points at the legal node with the largest ``x``. An episode
+lasts ``episode_steps`` steps. A uniform policy earns about 0.5 per step, the optimum
+about 0.8. :class:`ToyConfig` is its :class:`~ipp3d.policy.rollout.EnvFactory`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Any, ClassVar
 
+import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from ipp3d.config import Config, require
 from ipp3d.graph.features import N_NODE_FEATURES, NODE_FEATURES
@@ -18,6 +22,11 @@ from ipp3d.policy.inputs import Observation
 
 _X = NODE_FEATURES.index("x")
 _TOY_MU_TH = 0.4
+"""The planning state's UCB threshold (constant in the toy task)."""
+_LEGAL_P = 0.7
+"""Probability that a real node (other than the current one) is legal."""
+_CURRENT = 0
+"""Node 0 is the current pose, as in the mission (never legal)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,47 +48,101 @@ class ToyConfig(Config):
         """A new environment (the factory interface of the trainer)."""
         return ToyEnv(self)
 
+    def observe(self, env: gym.Env, obs: dict[str, np.ndarray]) -> Observation:
+        """The policy's input for a toy observation."""
+        return Observation(
+            obs["nodes"],
+            obs["valid"].astype(np.bool_),
+            obs["action_mask"].astype(np.bool_),
+            _CURRENT,
+            _TOY_MU_TH,
+        )
 
-class ToyEnv:
-    """Pick the legal node with the largest ``x``; see the module docstring."""
+
+class ToyEnv(gym.Env):
+    """Pick the legal node with the largest ``x``.
+
+    ## Action Space
+    ``Discrete(n_nodes)``: a node index.
+
+    ## Observation Space
+    A ``Dict``: ``nodes`` (``n_nodes x F`` float32 in [0, 1), zero at padding),
+    ``action_mask`` (int8, 1 = legal) and ``valid`` (int8, 1 = real node).
+
+    ## Rewards
+    The ``x`` feature of the chosen node.
+
+    ## Starting State
+    Random nodes drawn from the reset seed.
+
+    ## Episode End
+    Terminated after ``episode_steps`` steps; never truncated. An illegal action changes
+    nothing and gives reward 0 (``info["illegal_action"]``).
+
+    ## Arguments
+    ``config`` (:class:`ToyConfig`).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, config: ToyConfig | None = None) -> None:
         self.config = config or ToyConfig()
-        self.rng = np.random.default_rng(0)
-        self._obs: Observation | None = None
+        n = self.config.n_nodes
+        self.action_space = spaces.Discrete(n)
+        self.observation_space = spaces.Dict(
+            {
+                "nodes": spaces.Box(0.0, 1.0, (n, N_NODE_FEATURES), np.float32),
+                "action_mask": spaces.MultiBinary(n),
+                "valid": spaces.MultiBinary(n),
+            }
+        )
+        self._obs: dict[str, np.ndarray] | None = None
         self._t = 0
         self._total = 0.0
 
-    def _draw(self) -> Observation:
+    def _draw(self) -> dict[str, np.ndarray]:
         cfg = self.config
-        n_valid = int(self.rng.integers(cfg.min_valid, cfg.n_nodes + 1))
+        rng = self.np_random
+        n_valid = int(rng.integers(cfg.min_valid, cfg.n_nodes + 1))
         valid = np.zeros(cfg.n_nodes, dtype=np.bool_)
         valid[:n_valid] = True
-        legal = valid & (self.rng.random(cfg.n_nodes) < 0.7)
-        legal[0] = False  # node 0 is the current pose, as in the mission
+        legal = valid & (rng.random(cfg.n_nodes) < _LEGAL_P)
+        legal[_CURRENT] = False
         if not legal.any():
-            legal[1] = True
+            legal[_CURRENT + 1] = True
         nodes = np.zeros((cfg.n_nodes, N_NODE_FEATURES), dtype=np.float32)
-        nodes[:n_valid] = self.rng.random((n_valid, N_NODE_FEATURES), dtype=np.float32)
-        return Observation(nodes, valid, legal, 0, _TOY_MU_TH)
+        nodes[:n_valid] = rng.random((n_valid, N_NODE_FEATURES), dtype=np.float32)
+        return {
+            "nodes": nodes,
+            "action_mask": legal.astype(np.int8),
+            "valid": valid.astype(np.int8),
+        }
 
-    def reset(self, seed: np.random.SeedSequence) -> Observation:
-        """Start an episode drawn from ``seed``."""
-        self.rng = np.random.default_rng(seed)
+    def _info(self, illegal: bool) -> dict[str, Any]:
+        pct = 100.0 * self._total / self._t if self._t else 0.0
+        return {"discovered_pct": pct, "illegal_action": illegal}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
         self._t = 0
         self._total = 0.0
         self._obs = self._draw()
-        return self._obs
+        return self._obs, self._info(illegal=False)
 
-    def step(self, node: int) -> tuple[Observation, float, bool, dict[str, float]]:
-        """Reward the chosen node's ``x``; illegal choices are a bug of the caller."""
+    def step(self, action: int) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         obs = self._obs
-        assert obs is not None
-        assert obs.legal[node], "illegal toy action"
-        reward = float(obs.nodes[node, _X])
+        if obs is None:
+            raise RuntimeError("call reset() before step()")
+        a = int(action)
+        if not 0 <= a < self.config.n_nodes or not obs["action_mask"][a]:
+            done = self._t >= self.config.episode_steps
+            same = {k: v.copy() for k, v in obs.items()}  # a fresh copy, as Gymnasium asks
+            return same, 0.0, done, False, self._info(illegal=True)
+        reward = float(obs["nodes"][a, _X])
         self._t += 1
         self._total += reward
         self._obs = self._draw()
         done = self._t >= self.config.episode_steps
-        info = {"discovered_pct": 100.0 * self._total / self._t}
-        return self._obs, reward, done, info
+        return self._obs, reward, done, False, self._info(illegal=False)

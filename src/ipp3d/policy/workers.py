@@ -1,9 +1,12 @@
 """Rollout backends: in-process, local worker processes and Ray actors.
 
-Each backend runs whole episodes with a CPU copy of the current policy and returns their
+Each backend holds one training env per worker (built by an
+:class:`~ipp3d.policy.rollout.EnvFactory`, the Gym env in training), runs whole episodes
+with a CPU copy of the current policy and returns their
 :class:`~ipp3d.policy.rollout.Trajectory` (LSTM states included), sorted by episode
-index. Because every episode draws its randomness from its own index, all backends
-return identical batches for the same weights.
+index. Because every episode draws its randomness from its own index (the env's reset
+seed and the action sampling), all backends return identical batches for the same
+weights.
 """
 
 from __future__ import annotations
@@ -18,18 +21,10 @@ import torch
 
 from ipp3d._parent_watch import exit_with_parent
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig
-from ipp3d.policy.rollout import EpisodeEnv, Trajectory, run_episode
+from ipp3d.policy.rollout import EnvFactory, Trajectory, run_episode
 
 Weights = dict[str, np.ndarray]
 """A state dict as numpy arrays (cheap to pickle to other processes)."""
-
-
-class EnvFactory(Protocol):
-    """A picklable object that builds training environments."""
-
-    def build(self) -> EpisodeEnv:
-        """A new environment."""
-        ...
 
 
 def to_numpy_weights(policy: torch.nn.Module) -> Weights:
@@ -45,7 +40,6 @@ class RolloutWorker:
         factory: EnvFactory,
         policy_config: PolicyConfig,
         run_seed: int,
-        max_steps: int,
         threads: int | None = 1,
     ) -> None:
         if threads is not None:
@@ -55,16 +49,16 @@ class RolloutWorker:
 
             torch.set_num_threads(threads)
             threadpool_limits(threads)
+        self.factory = factory
         self.env = factory.build()
         self.policy = AttentionPolicy(policy_config).eval()
         self.run_seed = run_seed
-        self.max_steps = max_steps
 
     def run(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
         """Play ``episodes`` (indices) with ``weights``."""
         self.policy.load_state_dict({k: torch.from_numpy(v) for k, v in weights.items()})
         return [
-            run_episode(self.policy, self.env, self.run_seed, int(e), self.max_steps)
+            run_episode(self.policy, self.env, self.factory, self.run_seed, int(e))
             for e in episodes
         ]
 
@@ -86,11 +80,9 @@ class Backend(Protocol):
 class InProcessBackend:
     """Runs episodes in the calling process (tests, debugging)."""
 
-    def __init__(
-        self, factory: EnvFactory, policy_config: PolicyConfig, run_seed: int, max_steps: int
-    ) -> None:
+    def __init__(self, factory: EnvFactory, policy_config: PolicyConfig, run_seed: int) -> None:
         self.n_workers = 1
-        self.worker = RolloutWorker(factory, policy_config, run_seed, max_steps, threads=None)
+        self.worker = RolloutWorker(factory, policy_config, run_seed, threads=None)
 
     def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
         return self.worker.run(weights, episodes)
@@ -123,7 +115,6 @@ class LocalBackend:
         factory: EnvFactory,
         policy_config: PolicyConfig,
         run_seed: int,
-        max_steps: int,
         n_workers: int,
     ) -> None:
         self.n_workers = n_workers
@@ -131,7 +122,7 @@ class LocalBackend:
             max_workers=n_workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_init_process,
-            initargs=(factory, policy_config, run_seed, max_steps),
+            initargs=(factory, policy_config, run_seed),
         )
 
     def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
@@ -155,7 +146,6 @@ class RayBackend:
         factory: EnvFactory,
         policy_config: PolicyConfig,
         run_seed: int,
-        max_steps: int,
         n_workers: int,
         address: str | None = None,
     ) -> None:
@@ -167,9 +157,7 @@ class RayBackend:
         self._ray = ray
         actor = ray.remote(num_cpus=1)(RolloutWorker)
         self.n_workers = n_workers
-        self.actors = [
-            actor.remote(factory, policy_config, run_seed, max_steps, 1) for _ in range(n_workers)
-        ]
+        self.actors = [actor.remote(factory, policy_config, run_seed, 1) for _ in range(n_workers)]
 
     def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
         ref = self._ray.put(weights)
@@ -188,7 +176,6 @@ def make_backend(
     factory: EnvFactory,
     policy_config: PolicyConfig,
     run_seed: int,
-    max_steps: int,
     n_workers: int,
     ray_address: str | None = None,
     use_ray: bool = False,
@@ -196,9 +183,7 @@ def make_backend(
     """Ray actors if ``use_ray`` or an address is given, else local processes
     (``n_workers = 0``: in the calling process)."""
     if use_ray or ray_address is not None:
-        return RayBackend(
-            factory, policy_config, run_seed, max_steps, max(n_workers, 1), ray_address
-        )
+        return RayBackend(factory, policy_config, run_seed, max(n_workers, 1), ray_address)
     if n_workers == 0:
-        return InProcessBackend(factory, policy_config, run_seed, max_steps)
-    return LocalBackend(factory, policy_config, run_seed, max_steps, n_workers)
+        return InProcessBackend(factory, policy_config, run_seed)
+    return LocalBackend(factory, policy_config, run_seed, n_workers)
