@@ -197,9 +197,6 @@ class IncrementalGP:
         The posterior covariance between actions is ``K(A, A) - W^T W``: planners that
         simulate future observations use it without copying the GP.
         """
-        return self._whitened(actions)
-
-    def _whitened(self, actions: np.ndarray) -> np.ndarray:
         xs = embed_actions(actions, self.config.yaw_scale)
         ks = self.kernel(self.train_x, xs)
         return solve_triangular(
@@ -211,7 +208,7 @@ class IncrementalGP:
         q = np.asarray(actions).reshape(-1, 4).shape[0]
         if self._n == 0:
             return np.zeros(q), np.full(q, self.config.prior_var)
-        a = self._whitened(actions)
+        a = self.whitened(actions)
         mean = a.T @ self._w[: self._n]
         var = self.config.prior_var - np.einsum("ij,ij->j", a, a)
         return mean, np.maximum(var, 0.0)

@@ -130,9 +130,7 @@ def run(args: argparse.Namespace) -> int:
             record.capture(mission)
 
     try:
-        result = run_mission(
-            world, planner, config, seed=args.seed, record_graphs=False, on_step=on_step
-        )
+        result = run_mission(world, planner, config, seed=args.seed, on_step=on_step)
     except BaseException:
         if created:  # leave nothing behind for a mission that did not finish
             with contextlib.suppress(OSError):

@@ -108,12 +108,9 @@ def _worker_init(in_pool: bool = True) -> None:
         exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    try:
-        import torch
+    import torch
 
-        torch.set_num_threads(1)
-    except ImportError:  # torch is optional for non-learned planners
-        pass
+    torch.set_num_threads(1)
     warm_up()
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -36,8 +36,6 @@ class MissionResult:
     mission: Mission
     trajectory: list[dict[str, float]]
     replan_ms: list[float]
-    graphs: list[np.ndarray] = field(default_factory=list)
-    """Valid node positions of each step's graph (kept only with ``record_graphs``)."""
     wall_s: float = 0.0
 
     def summary(self, **labels: Any) -> dict[str, Any]:
@@ -94,7 +92,6 @@ def run_mission(
     config: MissionConfig | None = None,
     seed: MissionSeed = 0,
     budget: float | None = None,
-    record_graphs: bool = False,
     on_step: Callable[[Mission], None] | None = None,
 ) -> MissionResult:
     """Fly one mission to its end; ``seed`` fixes every random choice of the mission.
@@ -107,7 +104,6 @@ def run_mission(
     planner.reset(mission, planner_rng(seed))
     trajectory = [_row(mission, 0.0)]
     replan: list[float] = []
-    graphs = [mission.graph.poses[mission.graph.valid, :3].copy()] if record_graphs else []
     graph_s = mission.last_graph_s
     if on_step is not None:
         on_step(mission)
@@ -123,8 +119,6 @@ def run_mission(
         graph_s = mission.last_graph_s
         replan.append(ms)
         trajectory.append(_row(mission, ms))
-        if record_graphs:
-            graphs.append(mission.graph.poses[mission.graph.valid, :3].copy())
         if on_step is not None:
             on_step(mission)
-    return MissionResult(mission, trajectory, replan, graphs, time.perf_counter() - t_start)
+    return MissionResult(mission, trajectory, replan, time.perf_counter() - t_start)

@@ -114,7 +114,6 @@ class Deadline:
         return self.clock() >= self.end
 
 
-PlannerFactory = Callable[..., Planner]
 _REGISTRY: dict[str, type[Planner]] = {}
 
 

@@ -44,7 +44,6 @@ import numpy as np
 
 from ipp3d.belief.fantasy import FantasyGP
 from ipp3d.config import require
-from ipp3d.errors import ConfigError
 from ipp3d.graph.costs import BUDGET_EPS, turn_costs
 from ipp3d.graph.reachability import blocked_chains
 from ipp3d.mission.mission import Mission
@@ -149,12 +148,8 @@ class CmaesPlanner(SearchPlanner):
 
     def __init__(self, config: CmaesConfig | None = None, clock: Clock | None = None) -> None:
         super().__init__(config, clock)
-        try:
-            import cma  # heavy (imports scipy.stats and matplotlib): only when used
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise ConfigError(
-                "the cmaes planner needs the 'cma' package (pip install cma)"
-            ) from None
+        import cma  # heavy (imports scipy.stats and matplotlib): only when used
+
         self._cma = cma
         self._warm: np.ndarray | None = None
         self._warm_target: Pose | None = None

@@ -201,7 +201,7 @@ class OraclePlanner(SearchPlanner):
         Truly free voxels around the start are kept free so a start close to a tree can
         still leave; segments from there are then checked without the margin.
         """
-        occupied = world.labels != FREE
+        occupied = world.occupied_mask
         margin = self.config.margin_voxels
         if margin > 0:
             cube = np.ones((3, 3, 3), dtype=np.bool_)
@@ -246,7 +246,7 @@ class OraclePlanner(SearchPlanner):
         scenario = mission.world.scenario
         res = scenario.resolution
         bare = dataclasses.replace(scenario, targets=np.zeros((0, 3)))
-        blocked = World(bare).labels != FREE
+        blocked = World(bare).occupied_mask
         taken = np.zeros_like(blocked)
         slot_sets, weights = [], []
         solids: tuple[Tree | Crown, ...] = (*scenario.trees, *scenario.crowns)

@@ -37,10 +37,11 @@ from __future__ import annotations
 import abc
 import functools
 from collections.abc import Callable
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager
 from typing import Any
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from ipp3d.belief.fantasy import information_gain
 from ipp3d.graph.costs import per_cost
@@ -95,24 +96,19 @@ def information_per_cost(mission: Mission, info_weight: float) -> np.ndarray:
 
 
 @functools.cache
-def _blas_controller() -> Any:
-    """A ``threadpoolctl`` controller (scanning the loaded libraries once), else ``None``."""
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:  # pragma: no cover - optional speed-up
-        return None
+def _blas_controller() -> ThreadpoolController:
+    """A ``threadpoolctl`` controller (scanning the loaded libraries once)."""
     return ThreadpoolController()
 
 
 def one_blas_thread() -> AbstractContextManager[Any]:
-    """Run a block with one BLAS thread (when ``threadpoolctl`` is installed).
+    """Run a block with one BLAS thread.
 
     A search that makes many tiny linear-algebra calls loses more to a multi-threaded
     BLAS waking its threads than it spends on the arithmetic (on a loaded machine a solve
     of a 20 x 20 system can take milliseconds).
     """
-    controller = _blas_controller()
-    return nullcontext() if controller is None else controller.limit(limits=1, user_api="blas")
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 class SearchPlanner(AnytimePlanner):

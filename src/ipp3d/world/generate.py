@@ -17,7 +17,7 @@ from ipp3d.config import Config, require
 from ipp3d.seeding import GRID_ORCHARD_STREAM, RANDOM_ORCHARD_STREAM, stream
 from ipp3d.world.pose import Pose
 from ipp3d.world.scenario import Scenario, Tree
-from ipp3d.world.voxels import FREE, box_slices, voxel_centre
+from ipp3d.world.voxels import box_slices, voxel_centre
 from ipp3d.world.world import World
 
 DEFAULT_START = (0.0, 0.0, 0.0, math.pi / 2)
@@ -142,7 +142,7 @@ def _place_targets(
 ) -> np.ndarray:
     if not scenario.trees or n_targets == 0:
         return np.zeros((0, 3))
-    grid = World(scenario).labels != FREE
+    grid = World(scenario).occupied_mask
     taken = np.zeros_like(grid)
     slots = [_surface_slots(scenario, t, grid, min_frac) for t in scenario.trees]
     weights = rng.dirichlet(np.ones(len(slots)))

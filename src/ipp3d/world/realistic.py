@@ -25,7 +25,7 @@ from ipp3d.world.generate import DEFAULT_START
 from ipp3d.world.pose import Pose
 from ipp3d.world.scenario import Crown, Obstacle, Scenario
 from ipp3d.world.solids import crown_region, surface_slots
-from ipp3d.world.voxels import FREE, voxel_centre
+from ipp3d.world.voxels import voxel_centre
 from ipp3d.world.world import World
 
 REALISTIC_BUDGET = 7.5
@@ -143,7 +143,7 @@ def _place_apples(
     """``n_apples`` distinct slot centres, split between crowns by a Dirichlet draw."""
     if cfg.n_apples == 0 or not scenario.crowns:
         return np.zeros((0, 3))
-    blocked = World(scenario).labels != FREE
+    blocked = World(scenario).occupied_mask
     slots = [crown_fruit_slots(scenario, c, blocked, cfg.fruit_band) for c in scenario.crowns]
     weights = rng.dirichlet(np.full(len(slots), cfg.split_concentration))
     counts = rng.multinomial(cfg.n_apples, weights)

@@ -82,8 +82,9 @@ class World:
             return np.zeros(0, dtype=np.int64)
         return self.slot_targets[self.slot_start[s] : self.slot_start[s + 1]].copy()
 
+    @property
     def occupied_mask(self) -> np.ndarray:
-        """Boolean grid of voxels that block flight (trees, obstacles, targets)."""
+        """Boolean grid of voxels that block flight (trees, obstacles, targets), a new array."""
         return self.labels != FREE
 
 
