@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ipp3d.mission.gym_env as gym_env
@@ -50,3 +51,26 @@ def test_reset_seed_reproducible() -> None:
     a, _ = env.reset(seed=11)
     b, _ = env.reset(seed=11)
     np.testing.assert_array_equal(a["nodes"], b["nodes"])
+
+
+def test_the_training_env_is_the_gym_env_and_reports_the_reward_parts() -> None:
+    from ipp3d.policy.rollout import EpisodeConfig, TrainingEnvFactory
+
+    mission = MissionConfig.from_dict({"graph": {"k": 4}})
+    episodes = EpisodeConfig(budget_low=0.6, budget_high=0.8, max_steps=3)
+    env = TrainingEnvFactory(mission, episodes).build()
+    assert isinstance(env, gym_env.DynamicGraphIPPEnv)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=4)
+    assert env.mission is not None  # what training reads the policy's extra inputs from
+    assert 0.6 <= env.mission.budget <= 0.8
+    reward_cfg = mission.reward
+    for step in range(1, episodes.max_steps + 1):
+        action = int(np.flatnonzero(obs["action_mask"])[0])
+        obs, reward, terminated, truncated, info = env.step(action)
+        parts = reward_cfg.alpha * info["reward_exploration"]
+        parts += reward_cfg.delta * info["reward_targets"]
+        assert reward == pytest.approx(parts)
+        if terminated:
+            break
+        assert truncated == (step == episodes.max_steps)  # max_steps truncation

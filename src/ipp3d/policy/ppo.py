@@ -28,14 +28,10 @@ second one stops at once (the last checkpoint stays). A warm start
 from __future__ import annotations
 
 import dataclasses
-import os
-import signal
-import threading
 import time
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from types import FrameType, TracebackType
 from typing import Any
 
 import numpy as np
@@ -64,6 +60,7 @@ from ipp3d.policy.inputs import concat, policy_input
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
 from ipp3d.policy.rollout import EnvFactory, EpisodeConfig, TrainingEnvFactory, Trajectory
 from ipp3d.policy.run_log import METRIC_COLUMNS, RunLogger, Warn, warn_runtime
+from ipp3d.policy.stop import StopOnSignal, TrainingInterrupted
 from ipp3d.policy.workers import Backend, make_backend, to_numpy_weights
 from ipp3d.seeding import (
     IMITATION_SEED_OFFSET,
@@ -81,6 +78,7 @@ __all__ = [
     "TrainConfig",
     "Trainer",
     "TrainingInterrupted",
+    "collect",
     "gae",
     "learn",
     "make_batch",
@@ -182,7 +180,16 @@ def make_env_factory(config: TrainConfig) -> TrainingEnvFactory:
     return TrainingEnvFactory(config.mission, config.episode)
 
 
-# -- 3. rollout: whole episodes from the backend (see Trainer.collect) ---------------------
+# -- 3. rollout ---------------------------------------------------------------------------
+def collect(
+    backend: Backend, policy: AttentionPolicy, first_episode: int, n_episodes: int
+) -> list[Trajectory]:
+    """Episodes ``first_episode ...`` (``n_episodes`` of them) played whole by the
+    backend's envs with a copy of ``policy``, sorted by episode index."""
+    ids = list(range(first_episode, first_episode + n_episodes))
+    return backend.collect(to_numpy_weights(policy), ids)
+
+
 # -- 4. advantages ------------------------------------------------------------------------
 def gae(
     rewards: np.ndarray, values: np.ndarray, last_value: float, gamma: float, lam: float
@@ -373,9 +380,7 @@ class Trainer:
 
     def collect(self) -> list[Trajectory]:
         """Play the next ``episodes_per_update`` episodes with the current policy."""
-        first = self.episodes
-        ids = list(range(first, first + self.config.episodes_per_update))
-        return self.backend.collect(to_numpy_weights(self.policy), ids)
+        return collect(self.backend, self.policy, self.episodes, self.config.episodes_per_update)
 
     def learn(self, batch: RolloutBatch) -> dict[str, float]:
         """PPO epochs over ``batch``; returns the mean loss statistics."""
@@ -485,9 +490,6 @@ RESUME_MUTABLE_FIELDS = (
 work is spread (rollout workers, torch threads of the update; results stay identical
 except for float rounding across thread counts) and what is logged when. Every other
 field shapes the updates and must equal the run's ``config.yaml``."""
-_INTERRUPT_EXIT_BASE = 128
-"""Exit status of a process stopped by signal N is 128 + N (130 SIGINT, 143 SIGTERM)."""
-_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def snapshot_path(out: Path, update: int) -> Path:
@@ -530,70 +532,6 @@ def check_resume_config(saved: TrainConfig, requested: TrainConfig, where: Path)
         f"--resume: the config differs from {where} ({shown}{more}); a resumed run may "
         f"change only {', '.join(RESUME_MUTABLE_FIELDS)}"
     )
-
-
-class TrainingInterrupted(KeyboardInterrupt):
-    """Training stopped by a signal; ``saved`` tells whether a checkpoint of ``update``
-    was written on the way out."""
-
-    def __init__(self, signum: int, update: int, saved: bool) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-        self.update = update
-        self.saved = saved
-
-    @property
-    def exit_code(self) -> int:
-        """The shell's status for death by this signal (130 SIGINT, 143 SIGTERM)."""
-        return _INTERRUPT_EXIT_BASE + self.signum
-
-
-class _StopOnSignal:
-    """While active (main thread only), the first SIGINT/SIGTERM only records a stop
-    request; a second one raises :class:`TrainingInterrupted` at once."""
-
-    def __init__(self, trainer: Trainer) -> None:
-        self.trainer = trainer
-        self.signum: int | None = None
-        self._seen_by_workers = False
-        self._previous: dict[int, Any] = {}
-
-    def workers_interrupted(self) -> None:
-        """The rollout processes raised KeyboardInterrupt: the terminal's Ctrl-C, whose
-        handler in this process may not have run yet."""
-        if self.signum is None:
-            self.signum = signal.SIGINT
-            self._seen_by_workers = True
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        if self._seen_by_workers and signum == signal.SIGINT:
-            self._seen_by_workers = False  # the same Ctrl-C, arriving here late
-            return
-        if self.signum is not None:
-            raise TrainingInterrupted(signum, self.trainer.update_count, saved=False)
-        self.signum = signum
-        name = signal.Signals(signum).name
-        # os.write: a buffered stderr may be in use by the interrupted code
-        os.write(
-            2,
-            f"\n{name}: stopping after the current update with a checkpoint "
-            f"(send it again to stop at once)\n".encode(),
-        )
-
-    def __enter__(self) -> _StopOnSignal:
-        if threading.current_thread() is threading.main_thread():
-            for sig in _STOP_SIGNALS:
-                self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 def _checkpoint(trainer: Trainer, out: Path) -> None:
@@ -639,7 +577,7 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(config, factory, workers=workers, ray_address=ray_address, use_ray=use_ray)
     try:
-        with _StopOnSignal(trainer) as stop:
+        with StopOnSignal(lambda: trainer.update_count) as stop:
             _run(trainer, out, ckpt, resume, on_update, warn, stop, teacher)
     finally:
         trainer.close()
@@ -653,7 +591,7 @@ def _run(
     resume: bool,
     on_update: Callable[[Trainer, dict[str, float]], None] | None,
     warn: Warn,
-    stop: _StopOnSignal,
+    stop: StopOnSignal,
     teacher: TeacherFactory | None,
 ) -> None:
     """The body of :func:`train` (signals already routed to ``stop``)."""
