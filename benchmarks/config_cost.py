@@ -216,8 +216,8 @@ def loop_reads(config: Any, n: int) -> float:
 
 def row(label: str, ours: float, theirs: float | None, unit: str) -> str:
     if theirs is None:
-        return f"  {label:<44} {ours:>10.2f} {unit:<3} {'-':>10}"
-    return f"  {label:<44} {ours:>10.2f} {unit:<3} {theirs:>10.2f} {unit:<3} {theirs / ours:>7.2f}x"
+        return f"  {label:<50} {ours:>10.2f} {unit:<3} {'-':>10}"
+    return f"  {label:<50} {ours:>10.2f} {unit:<3} {theirs:>10.2f} {unit:<3} {theirs / ours:>7.2f}x"
 
 
 def main() -> None:
@@ -242,7 +242,7 @@ def main() -> None:
                 continue
             raise AssertionError(f"the sketch accepted {bad}")
     print(f"pydantic: {'installed' if HAVE_PYDANTIC else 'not installed (ours only)'}")
-    print(f"  {'':<44} {'ours':>14} {'pydantic':>14} {'ratio':>8}")
+    print(f"  {'':<50} {'ours':>14} {'pydantic':>14} {'ratio':>8}")
 
     print("import (python -X importtime, fresh interpreter, median)")
     config_ms = import_ms("import ipp3d.config", r)
@@ -252,7 +252,7 @@ def main() -> None:
     print(row("ipp3d.config + ipp3d.mission vs pydantic", mission_ms, pyd_ms, "ms"))
     if HAVE_PYDANTIC:
         define = define_ms(r)
-        print(f"  {'defining the sketch (4 model classes)':<44} {'-':>14} {define:>10.2f} ms")
+        print(f"  {'defining the sketch (4 model classes)':<50} {'-':>14} {define:>10.2f} ms")
         print(row("ipp3d.config + mission vs pydantic + sketch", mission_ms, pyd_ms + define, "ms"))
 
     print("construction (best of repeats, per call)")
