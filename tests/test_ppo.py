@@ -194,7 +194,7 @@ def test_train_config_is_validated() -> None:
 def test_training_curve_from_metrics(tmp_path: Path) -> None:
     from ipp3d.io import write_csv
     from ipp3d.policy.curves import plot_training_curve, read_metrics
-    from ipp3d.policy.ppo import METRIC_COLUMNS
+    from ipp3d.policy.run_log import METRIC_COLUMNS
 
     rows = [{k: float(i) for k in METRIC_COLUMNS} for i in range(1, 15)]
     write_csv(tmp_path / "metrics.csv", METRIC_COLUMNS, rows)

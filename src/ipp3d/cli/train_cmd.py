@@ -34,12 +34,17 @@ def greedy_teacher(config: ImitationConfig) -> Teacher:
     Pass it to :func:`ipp3d.policy.ppo.train` (``teacher=greedy_teacher``) to warm-start
     from Python as ``ipp3d train`` does.
     """
+    import numpy as np
+
     from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
 
     planner = GreedyPlanner(GreedyConfig(ucb_beta=config.teacher_beta))
 
     def teacher(mission: Mission) -> int:
-        return int(planner.plan(mission))
+        node = planner.plan(mission)
+        if not isinstance(node, int | np.integer):
+            raise TypeError(f"the greedy teacher must choose a graph node, got {node!r}")
+        return int(node)
 
     return teacher
 

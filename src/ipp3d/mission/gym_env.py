@@ -9,7 +9,7 @@ Importing this module registers ``ipp3d/DynamicGraphIPP-v0``::
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -66,8 +66,6 @@ class DynamicGraphIPPEnv(gym.Env):
     first reset). Training reads the policy's extra inputs from it (valid nodes, the
     current-pose node, ``mu_th``) and the warm start's teacher plans on it.
     """
-
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(
         self,

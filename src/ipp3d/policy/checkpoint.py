@@ -151,11 +151,11 @@ def check_shapes(config: PolicyConfig, shapes: dict[str, list[int]], path: Path)
         if shape is None or len(shape) <= axis:
             raise CheckpointError(f"{where}: tensor {key} is missing")
         if shape[axis] != declared:
-            want = list(shape)
-            want[axis] = declared
+            expected = list(shape)
+            expected[axis] = declared
             raise CheckpointError(
                 f"{where}: {field}={declared} in the metadata, but {key} has shape "
-                f"{shape} in the file ({want} for {field}={declared})"
+                f"{shape} in the file ({expected} for {field}={declared})"
             )
     layers = {int(m.group(1)) for k in shapes if (m := _LAYER_KEY.match(k))}
     if len(layers) != config.n_layers:

@@ -59,7 +59,7 @@ from ipp3d.policy.imitation import ImitationConfig, TeacherFactory, warm_start
 from ipp3d.policy.inputs import concat, policy_input
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
 from ipp3d.policy.rollout import EnvFactory, EpisodeConfig, TrainingEnvFactory, Trajectory
-from ipp3d.policy.run_log import METRIC_COLUMNS, RunLogger, Warn, warn_runtime
+from ipp3d.policy.run_log import RunLogger, Warn, warn_runtime
 from ipp3d.policy.stop import StopOnSignal, TrainingInterrupted
 from ipp3d.policy.workers import Backend, make_backend, to_numpy_weights
 from ipp3d.seeding import (
@@ -70,23 +70,6 @@ from ipp3d.seeding import (
     stream,
     torch_seed,
 )
-
-__all__ = [
-    "METRIC_COLUMNS",
-    "PPOConfig",
-    "RolloutBatch",
-    "TrainConfig",
-    "Trainer",
-    "TrainingInterrupted",
-    "collect",
-    "gae",
-    "learn",
-    "make_batch",
-    "make_env_factory",
-    "metrics_row",
-    "ppo_loss",
-    "train",
-]
 
 ADV_EPS = 1e-8
 """Added to the advantages' standard deviation when they are standardised."""

@@ -93,9 +93,10 @@ class TrainingEnvFactory:
 
     def observe(self, env: gym.Env, obs: EnvObs) -> Observation:
         """The mission's policy input, reusing the node features of ``obs``."""
-        mission = env.unwrapped.mission
-        assert mission is not None, "reset() first"
-        return observe(mission, obs["nodes"])
+        base = env.unwrapped
+        assert isinstance(base, DynamicGraphIPPEnv), "not a training env of this factory"
+        assert base.mission is not None, "reset() first"
+        return observe(base.mission, obs["nodes"])
 
 
 class Trajectory(NamedTuple):

@@ -10,7 +10,7 @@ about 0.8. :class:`ToyConfig` is its :class:`~ipp3d.policy.rollout.EnvFactory`.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -82,8 +82,6 @@ class ToyEnv(gym.Env):
     ## Arguments
     ``config`` (:class:`ToyConfig`).
     """
-
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, config: ToyConfig | None = None) -> None:
         self.config = config or ToyConfig()

@@ -96,10 +96,10 @@ _CHUNKS_PER_WORKER = 2
 """Tasks per local worker and batch."""
 
 
-def _init_process(*args: Any) -> None:
+def _init_process(factory: EnvFactory, policy_config: PolicyConfig, run_seed: int) -> None:
     global _PROCESS_WORKER
     exit_with_parent()
-    _PROCESS_WORKER = RolloutWorker(*args, threads=1)
+    _PROCESS_WORKER = RolloutWorker(factory, policy_config, run_seed, threads=1)
 
 
 def _run_in_process(weights: Weights, episodes: list[int]) -> list[Trajectory]:
@@ -155,9 +155,11 @@ class RayBackend:
 
         connect_ray(address)
         self._ray = ray
-        actor = ray.remote(num_cpus=1)(RolloutWorker)
+        actor: Any = ray.remote(num_cpus=1)(RolloutWorker)
         self.n_workers = n_workers
-        self.actors = [actor.remote(factory, policy_config, run_seed, 1) for _ in range(n_workers)]
+        self.actors: list[Any] = [
+            actor.remote(factory, policy_config, run_seed, 1) for _ in range(n_workers)
+        ]
 
     def collect(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:
         ref = self._ray.put(weights)
