@@ -129,3 +129,28 @@ def test_configure_keeps_a_user_cache_dir(
 def test_cache_root_defaults_to_the_home_cache(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
     assert _jit_cache.cache_root() == Path.home() / ".cache" / "ipp3d"
+
+
+def test_every_kernel_is_decorated_through_the_cache_aware_jit() -> None:
+    # a bare numba.njit(cache=True) would fix its cache folder before ours is set up
+    package = Path(__file__).resolve().parents[1] / "src" / "ipp3d"
+    bare = [
+        f"{path.relative_to(package)}:{n}"
+        for path in sorted(package.rglob("*.py"))
+        if path.name != "_jit_cache.py"
+        for n, line in enumerate(path.read_text().splitlines(), 1)
+        if "numba.njit" in line or "@njit" in line or "numba.jit(" in line
+    ]
+    assert bare == []
+
+
+def test_importing_the_package_does_not_hash_the_source() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import ipp3d, ipp3d.config, sys; "
+        "print('ipp3d._jit_cache' in sys.modules, 'numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]

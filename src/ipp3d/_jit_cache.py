@@ -17,10 +17,9 @@ removing the same folder.
 
 numba fixes a kernel's cache folder when the kernel is *decorated*, so the folder must be
 set up before the first kernel module runs its decorators, and only a process that
-compiles kernels pays for hashing the source. :func:`jit` does it at its first use;
-kernels still decorated with a bare ``numba.njit(cache=True)`` are covered by the
-import hook that ``import ipp3d`` installs (:func:`ensure_configured` just before numba
-is first imported, see ``ipp3d/__init__.py``).
+compiles kernels pays for hashing the source. Every kernel of the package is decorated
+with :func:`jit`, which does it at its first use (``tests/test_jit_cache.py`` checks that
+no module decorates with a bare ``numba.njit``).
 """
 
 from __future__ import annotations

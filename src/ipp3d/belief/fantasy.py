@@ -25,13 +25,13 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
+from ipp3d._jit_cache import jit
 from ipp3d.belief.gp import IncrementalGP, embed_actions, matern_scalar
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def _forward_solve(chol: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = L^-1 b`` for a lower-triangular ``L``."""
     for i in range(b.shape[0]):
@@ -41,7 +41,7 @@ def _forward_solve(chol: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
         out[i] = s / chol[i, i]
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def _whiten(
     train_x: np.ndarray,
     chol: np.ndarray,
@@ -85,7 +85,7 @@ def _whiten(
     return True
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def _condition(
     white: np.ndarray,
     emb: np.ndarray,

@@ -24,11 +24,11 @@ import math
 from collections.abc import Callable
 from typing import cast
 
-import numba
 import numpy as np
 from scipy.linalg import cholesky, solve_triangular
 from scipy.spatial.distance import cdist
 
+from ipp3d._jit_cache import jit
 from ipp3d.config import Config, require
 
 _NUS = (0.5, 1.5, 2.5)
@@ -93,9 +93,7 @@ def matern(r: np.ndarray, nu: float, prior_var: float) -> np.ndarray:
 
 
 # typed as called from the compiled loops: one float distance in, one float out
-matern_scalar = cast(
-    "Callable[[float, float, float], float]", numba.njit(cache=True, nogil=True)(matern)
-)
+matern_scalar = cast("Callable[[float, float, float], float]", jit(nogil=True)(matern))
 """The same kernel compiled for one scaled distance, for compiled loops (see fantasy)."""
 
 

@@ -12,14 +12,14 @@ inflated) with ``margin = 0``: one test, two grids. Batch shapes: :func:`reachab
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from ipp3d._jit_cache import jit
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
 from ipp3d.world.voxels import FREE, UNKNOWN
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def reachable_from(
     labels: np.ndarray,
     origin: np.ndarray,
@@ -33,7 +33,7 @@ def reachable_from(
         out[i] = segment_clear_with_margin(labels, origin, ends[i], FREE, UNKNOWN, margin, buf)
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def clear_segments(
     labels: np.ndarray,
     starts: np.ndarray,
@@ -91,7 +91,7 @@ def blocked_chains(
     return np.logical_or.accumulate(~clear.reshape(n_chain, n_hop), axis=1)
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def unknown_near(labels: np.ndarray, i: int, j: int, k: int, margin: int) -> bool:
     """Whether an ``UNKNOWN`` voxel lies within ``margin`` (Chebyshev) of voxel ``(i, j, k)``;
     voxels outside the grid count as known."""
@@ -104,7 +104,7 @@ def unknown_near(labels: np.ndarray, i: int, j: int, k: int, margin: int) -> boo
     return False
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def known_clearance(labels: np.ndarray, points: np.ndarray, margin: int) -> np.ndarray:
     """Whether every voxel within ``margin`` (Chebyshev) of each point is known (``m x 3``).
 

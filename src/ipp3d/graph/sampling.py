@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from ipp3d._jit_cache import jit
 from ipp3d.graph.reachability import unknown_near
 from ipp3d.world.traversal import segment_clear_with_margin, traversal_buffer
 from ipp3d.world.voxels import FREE, UNKNOWN
@@ -23,7 +23,7 @@ _TINY = 1e-300
 """Guards the normalisation of a (practically never) zero sampled direction."""
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def _keep_reachable(
     labels: np.ndarray,
     origin: np.ndarray,

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from ipp3d._jit_cache import jit
 from ipp3d.sensing.base import Reading
 from ipp3d.sensing.camera import SensorConfig
 from ipp3d.sensing.raycast import slot_of
@@ -74,7 +74,7 @@ def rotate_offsets(offsets: np.ndarray, yaw: float) -> np.ndarray:
     return np.ascontiguousarray(np.unique(out, axis=0))
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def gather_offsets(
     labels: np.ndarray,
     slot_keys: np.ndarray,

@@ -9,13 +9,14 @@ per call; a voxel holding several targets reports all of them.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from ipp3d._jit_cache import jit
 
 _INF = 1e30
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def slot_of(keys: np.ndarray, key: int) -> int:
     """Index of ``key`` in the sorted array ``keys``, or -1 when it is absent."""
     lo = 0
@@ -31,7 +32,7 @@ def slot_of(keys: np.ndarray, key: int) -> int:
     return -1
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def cast_rays(
     labels: np.ndarray,
     slot_keys: np.ndarray,

@@ -8,13 +8,14 @@ segment the planner deems known-free can never be counted as a collision.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from ipp3d._jit_cache import jit
 
 _INF = 1e30
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def traverse_segment(p0: np.ndarray, p1: np.ndarray, res: int, out: np.ndarray) -> int:
     """Write the voxels crossed by segment ``p0 -> p1`` (unit-cube coords) into ``out``.
 
@@ -72,7 +73,7 @@ def traverse_segment(p0: np.ndarray, p1: np.ndarray, res: int, out: np.ndarray) 
     return n
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def segment_blocked(
     labels: np.ndarray, p0: np.ndarray, p1: np.ndarray, free: int, buf: np.ndarray
 ) -> bool:
@@ -84,7 +85,7 @@ def segment_blocked(
     return False
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def voxel_clearance(
     labels: np.ndarray, i: int, j: int, l: int, free: int, unknown: int, cap: int
 ) -> int:
@@ -110,7 +111,7 @@ def voxel_clearance(
     return best
 
 
-@numba.njit(cache=True, nogil=True)
+@jit(nogil=True)
 def segment_clear_with_margin(
     labels: np.ndarray,
     p0: np.ndarray,
