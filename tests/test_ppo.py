@@ -11,10 +11,8 @@ from gymnasium.utils.env_checker import check_env
 
 from ipp3d.cli.train_cmd import greedy_teacher
 from ipp3d.errors import CheckpointError, ConfigError
-from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import POLICY_FILE, TRAINER_FILE, load_policy
 from ipp3d.policy.imitation import ImitationConfig
-from ipp3d.policy.network import PolicyConfig
 from ipp3d.policy.ppo import (
     CURVE_FILE,
     PPOConfig,
@@ -24,11 +22,11 @@ from ipp3d.policy.ppo import (
     snapshot_path,
     train,
 )
-from ipp3d.policy.rollout import EpisodeConfig, TrainingEnvFactory
+from ipp3d.policy.rollout import TrainingEnvFactory
 from ipp3d.policy.toy import ToyConfig, ToyEnv
 from ipp3d.policy.workers import InProcessBackend
+from training_configs import SMALL_NET, tiny_mission_config
 
-SMALL_NET = PolicyConfig(embed_dim=32, n_heads=2, ff_dim=64)
 TOY = ToyConfig()
 
 
@@ -41,24 +39,6 @@ def toy_config(**changes: object) -> TrainConfig:
         tensorboard=False,
         ppo=PPOConfig(lr=3e-3, epochs=4, minibatch=16, entropy_coef=0.0),
         policy=SMALL_NET,
-    )
-    return base.replace(**changes)
-
-
-def tiny_mission_config(**changes: object) -> TrainConfig:
-    """Missions with a budget of 0.4 on a K = 4 graph: a handful of steps per episode."""
-    mission = MissionConfig().to_dict()
-    mission["graph"]["k"] = 4
-    base = TrainConfig(
-        seed=1,
-        total_steps=1,
-        episodes_per_update=2,
-        workers=0,
-        tensorboard=False,
-        ppo=PPOConfig(epochs=1, minibatch=8),
-        policy=SMALL_NET,
-        episode=EpisodeConfig(budget_low=0.4, budget_high=0.4, max_steps=8),
-        mission=MissionConfig.from_dict(mission),
     )
     return base.replace(**changes)
 

@@ -19,7 +19,6 @@ from safetensors.torch import save as st_save
 
 from ipp3d.cli.main import main
 from ipp3d.errors import CheckpointError, ConfigError
-from ipp3d.mission.config import MissionConfig
 from ipp3d.policy import checkpoint
 from ipp3d.policy.checkpoint import (
     POLICY_FILE,
@@ -41,12 +40,11 @@ from ipp3d.policy.ppo import (
     read_run_config,
     train,
 )
-from ipp3d.policy.rollout import EpisodeConfig
 from ipp3d.policy.toy import ToyConfig
 from ipp3d.policy.workers import InProcessBackend
+from training_configs import SMALL_NET, tiny_mission_config
 
 REPO = Path(__file__).resolve().parents[1]
-SMALL_NET = PolicyConfig(embed_dim=32, n_heads=2, ff_dim=64)
 TOY = ToyConfig()
 TINY = [
     "--workers", "0",
@@ -83,21 +81,8 @@ def toy_trainer(**changes: object) -> Trainer:
 
 
 def tiny_config(**changes: object) -> TrainConfig:
-    """A K = 4 graph, budget 0.4: a handful of steps per episode."""
-    mission = MissionConfig().to_dict()
-    mission["graph"]["k"] = 4
-    base = TrainConfig(
-        seed=1,
-        total_steps=1,
-        episodes_per_update=1,
-        workers=0,
-        tensorboard=False,
-        ppo=PPOConfig(epochs=1, minibatch=8),
-        policy=SMALL_NET,
-        episode=EpisodeConfig(budget_low=0.4, budget_high=0.4, max_steps=8),
-        mission=MissionConfig.from_dict(mission),
-    )
-    return base.replace(**changes)
+    """A K = 4 graph, budget 0.4, one episode per update: a handful of steps per update."""
+    return tiny_mission_config(**{"episodes_per_update": 1, **changes})
 
 
 # -- 1. resume uses the run's own config ---------------------------------------------------
