@@ -211,6 +211,21 @@ class IncrementalGP:
         var = self.config.prior_var - np.einsum("ij,ij->j", a, a)
         return mean, np.maximum(var, 0.0)
 
+    def posterior_covariance(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean (``q``) and full covariance (``q x q``) at ``q x 4`` actions.
+
+        ``K(A, A) - W^T W``: what a planner needs to fantasise observations at any of the
+        actions (each one a rank-one downdate, see :func:`fantasise`).
+        """
+        xs = embed_actions(np.asarray(actions).reshape(-1, 4), self.config.yaw_scale)
+        cov = self.kernel(xs, xs)
+        if self._n == 0:
+            return np.zeros(xs.shape[0]), cov
+        a = self.whitened(actions)
+        mean = a.T @ self._w[: self._n]
+        cov -= a.T @ a
+        return mean, cov
+
     def predict_var(self, actions: np.ndarray) -> np.ndarray:
         """Posterior variance only (what the exploration reward needs)."""
         return self.predict(actions)[1]
@@ -234,3 +249,14 @@ class IncrementalGP:
         other._w[:n] = self._w[:n]
         other._n = n
         return other
+
+
+def fantasise(cov: np.ndarray, index: int, noise_var: float) -> np.ndarray:
+    """The covariance ``cov`` after one simulated observation of action ``index``.
+
+    A noisy observation (variance ``noise_var``) of one action is the rank-one downdate
+    ``cov - cov[:, i] cov[i, :] / (cov[i, i] + noise_var)``; its value does not enter, so
+    the posterior mean is unchanged by an observation taken at its mean.
+    """
+    col = cov[:, index]
+    return cov - np.outer(col, col) / (col[index] + noise_var)

@@ -96,10 +96,14 @@ def run_mission(
 ) -> MissionResult:
     """Fly one mission to its end; ``seed`` fixes every random choice of the mission.
 
+    The mission uses ``planner.mission_config(config)`` (the global-graph planners switch
+    the graph kind).
+
     ``on_step(mission)`` is called after the initial scan and after every step (for
     animations or live display).
     """
     t_start = time.perf_counter()
+    config = planner.mission_config(config if config is not None else MissionConfig())
     mission = Mission(world, config, seed=mission_seed(seed), budget=budget)
     planner.reset(mission, planner_rng(seed))
     trajectory = [_row(mission, 0.0)]

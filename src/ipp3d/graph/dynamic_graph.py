@@ -35,6 +35,10 @@ MAX_NODES = 4096
 the GP at all L nodes, the policy attends over all pairs of nodes and the full edge-cost
 matrix has L^2 entries (128 MiB at 4096); the paper uses L = 84."""
 
+GRAPH_KINDS = ("dynamic", "global")
+"""Graph kinds: the paper's dynamic graph rebuilt around the robot each step, or a static
+roadmap of the whole workspace (:mod:`ipp3d.graph.global_graph`, the CAtNIPP baseline)."""
+
 MAX_SAMPLE_BATCH = 65536
 """Largest vectorised sampling batch: a batch allocates a few ``sample_batch x 3``
 arrays (1.5 MiB each at the cap); bigger batches buy no speed."""
@@ -42,8 +46,11 @@ arrays (1.5 MiB each at the cap); bigger batches buy no speed."""
 
 @dataclasses.dataclass(frozen=True)
 class GraphConfig(Config):
-    """Dynamic-graph construction parameters."""
+    """Graph construction parameters (the dynamic graph by default, or the global one)."""
 
+    kind: str = "dynamic"
+    """``dynamic`` (candidates resampled around the robot every step, in known free space)
+    or ``global`` (one roadmap of the whole workspace per mission, obstacles ignored)."""
     k: int = 20
     """Number of sampled candidate positions K; (K + 1) |D| nodes must be at most 4096."""
     radius_min: float = 0.1
@@ -60,9 +67,19 @@ class GraphConfig(Config):
     """Sample budget per step; fewer found positions leave padded nodes."""
     sample_batch: int = 40
     """Positions drawn per vectorised batch while sampling (at most 65536)."""
+    global_positions: int = 200
+    """Global graph: positions sampled uniformly in the workspace (the start is added)."""
+    global_neighbours: int = 20
+    """Global graph: each position is linked to this many nearest positions (k-NN)."""
 
     def __post_init__(self) -> None:
+        require(self.kind in GRAPH_KINDS, f"kind must be one of {', '.join(GRAPH_KINDS)}")
         require(self.k >= 1, "k must be >= 1")
+        require(self.global_positions >= 1, "global_positions must be >= 1")
+        require(
+            1 <= self.global_neighbours <= self.global_positions,
+            "global_neighbours must be in [1, global_positions]",
+        )
         require(
             0 <= self.radius_min < self.radius_max,
             "radius_min must satisfy 0 <= radius_min < radius_max",
@@ -70,7 +87,8 @@ class GraphConfig(Config):
         require(len(self.yaws) >= 1, "yaws must not be empty")
         require(
             self.n_nodes <= MAX_NODES,
-            f"k: (k + 1) * len(yaws) = {self.n_nodes} graph nodes, at most {MAX_NODES} allowed",
+            f"{self._size_field}: ({self._size_field} + 1) * len(yaws) = {self.n_nodes} "
+            f"graph nodes, at most {MAX_NODES} allowed",
         )
         require(all(0 <= y < 2 * math.pi for y in self.yaws), "yaws must lie in [0, 2*pi) radians")
         require(
@@ -87,9 +105,18 @@ class GraphConfig(Config):
         )
 
     @property
+    def n_positions(self) -> int:
+        """Positions of the graph, the current (dynamic) or start (global) one included."""
+        return (self.global_positions if self.kind == "global" else self.k) + 1
+
+    @property
+    def _size_field(self) -> str:
+        return "global_positions" if self.kind == "global" else "k"
+
+    @property
     def n_nodes(self) -> int:
-        """Fixed (padded) node count L = (K + 1) |D|."""
-        return (self.k + 1) * len(self.yaws)
+        """Fixed (padded) node count L = (K + 1) |D| (K = global_positions when global)."""
+        return self.n_positions * len(self.yaws)
 
 
 class DynamicGraph(NamedTuple):
@@ -107,6 +134,8 @@ class DynamicGraph(NamedTuple):
     """Positions found, the current one included (at most K + 1)."""
     n_yaws: int
     """|D|."""
+    current: int = 0
+    """Index of the node that is the robot's current pose (the policy's LSTM input)."""
 
     @property
     def n_valid(self) -> int:
@@ -165,4 +194,5 @@ class GraphBuilder:
         cost = action_costs(np.asarray(pose), poses, cfg.yaw_cost)
         staying = np.all(poses[:, :3] == position, axis=1) & ~yaw_changed(pose.yaw, poses[:, 3])
         legal = valid & ~staying & (cost <= remaining_budget)
-        return DynamicGraph(poses, valid, legal, cost, n_pos, n_yaw)
+        current = int(np.argmin(cost[:n_yaw]))
+        return DynamicGraph(poses, valid, legal, cost, n_pos, n_yaw, current)

@@ -18,8 +18,9 @@ import numpy as np
 from ipp3d.belief.gp import IncrementalGP
 from ipp3d.belief.occupancy import BeliefMap
 from ipp3d.errors import ConfigError, IllegalActionError
+from ipp3d.graph.builders import make_graph_builder
 from ipp3d.graph.costs import BUDGET_EPS, action_cost, turn_costs
-from ipp3d.graph.dynamic_graph import DynamicGraph, GraphBuilder
+from ipp3d.graph.dynamic_graph import DynamicGraph
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.reward import Reward, combine, high_interest, workspace_actions
 from ipp3d.sensing.base import Sensor
@@ -88,7 +89,7 @@ class Mission:
         self.belief = BeliefMap(res)
         self.gp = IncrementalGP(config.gp)
         self.sensor: Sensor = sensor if sensor is not None else make_sensor(config.sensor, world)
-        self.graph_builder = GraphBuilder(config.graph, res)
+        self.graph_builder = make_graph_builder(config.graph, res)
         self._buf = traversal_buffer(res)
         self.expected_targets = world.scenario.expected_targets
         self.discovered = np.zeros(world.n_targets, dtype=np.bool_)

@@ -1,5 +1,6 @@
 """Planners: the interface, the registry and the built-in planners."""
 
+from ipp3d.planners import catnipp as catnipp
 from ipp3d.planners import cmaes as cmaes
 from ipp3d.planners import greedy, random_planner, waypoints
 from ipp3d.planners import mcts as mcts

@@ -21,6 +21,7 @@ import numpy as np
 
 from ipp3d.config import Config, require
 from ipp3d.errors import ConfigError
+from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.world.pose import Pose
 
@@ -64,6 +65,15 @@ class Planner(abc.ABC):
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config if config is not None else self.config_class()
         self.rng = np.random.default_rng(0)
+
+    def mission_config(self, config: MissionConfig) -> MissionConfig:
+        """The mission config this planner flies ``config`` with (default: unchanged).
+
+        A planner that only works on one graph kind returns ``config`` with that kind
+        (the global-graph planners); :func:`~ipp3d.evaluation.runner.run_mission` calls
+        this before it creates the mission.
+        """
+        return config
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         """Start a new mission; ``rng`` is the planner's own random stream."""

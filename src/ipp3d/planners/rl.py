@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ipp3d.config import require
-from ipp3d.errors import CheckpointError
+from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 
@@ -124,6 +124,13 @@ class RLPlanner(Planner):
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
+        net = self.policy.config
+        n_yaws = len(mission.config.graph.yaws)
+        if net.tokens == "position" and net.n_yaws != n_yaws:
+            raise ConfigError(
+                f"{self.path}: a position-token policy for {net.n_yaws} yaws cannot plan on "
+                f"a graph with {n_yaws} yaws (graph.yaws)"
+            )
         self._state = self.policy.initial_state()
 
     def plan(self, mission: Mission) -> Decision:

@@ -39,7 +39,7 @@ from safetensors.torch import save as st_save
 
 from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.io import atomic_write_bytes
-from ipp3d.policy.network import AttentionPolicy, PolicyConfig
+from ipp3d.policy.network import AttentionPolicy, PolicyConfig, build_policy
 
 FORMAT_VERSION = 1
 """Bumped when the checkpoint layout changes incompatibly."""
@@ -134,7 +134,7 @@ def _parse_metadata(meta: dict[str, str], path: Path) -> tuple[PolicyConfig, dic
 def expected_shapes(config: PolicyConfig) -> dict[str, list[int]]:
     """Tensor shapes of the network ``config`` builds (on the meta device: no memory)."""
     with torch.random.fork_rng(devices=[]), torch.device("meta"):
-        net = AttentionPolicy(config)
+        net = build_policy(config)
     return {k: list(v.shape) for k, v in net.state_dict().items()}
 
 
@@ -242,7 +242,7 @@ def load_policy(path: Path, config: PolicyConfig | None = None) -> AttentionPoli
     tensors, saved, _ = read_policy_file(path)
     if config is not None and config != saved:
         raise CheckpointError(f"{path}: {config_mismatch(saved, config)}")
-    policy = AttentionPolicy(saved)
+    policy = build_policy(saved)
     check_weights(policy, tensors, str(path))
     policy.load_state_dict(tensors)
     return policy

@@ -45,9 +45,8 @@ class Observation(NamedTuple):
 
 
 def current_node(graph: DynamicGraph) -> int:
-    """The node that is the robot's current pose: position 0 with zero cost."""
-    n = graph.n_yaws
-    return int(np.argmin(graph.cost[:n]))
+    """The node that is the robot's current pose (the graph records it)."""
+    return int(graph.current)
 
 
 def observe(mission: Mission, nodes: np.ndarray | None = None) -> Observation:

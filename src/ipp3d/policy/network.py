@@ -19,6 +19,14 @@ Shapes: ``B`` graphs, ``L`` (padded) nodes, ``F`` base node features, ``d`` the 
 Without positional encodings every step is permutation-equivariant in the node order:
 permuting the nodes (and the current-node index) permutes the logits and leaves the
 value unchanged.
+
+``PolicyConfig.tokens = "position"`` selects :class:`PositionPolicy`, the same network
+with one token per position instead of one per node: a token carries the derived
+features of its ``|D|`` yaw nodes, and the pointer scores every yaw of a position with
+its own key. The encoder then attends over ``L / |D|`` tokens, which makes the global
+graph's 804 nodes (201 positions) affordable to train on a CPU. Permuting positions
+permutes its logits in blocks of ``|D|``. :func:`build_policy` builds either from a
+config.
 """
 
 from __future__ import annotations
@@ -42,6 +50,8 @@ _COST_FLOOR = 1e-3
 """Normalised costs are floored at this value before dividing by them."""
 _N_PLANNING_STATE = 2
 """Per-node planning state: budget left after the node and mu_th."""
+TOKEN_KINDS = ("node", "position")
+"""What one encoder token is: a graph node (the paper) or a position with all its yaws."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,8 +70,15 @@ class PolicyConfig(Config):
     """Pointer logits are ``tanh_clip * tanh(.)``."""
     ucb_beta: float = 1.0
     """Weight of the standard deviation in the derived UCB features."""
+    tokens: str = "node"
+    """``node``: one encoder token per graph node (:class:`AttentionPolicy`);
+    ``position``: one per position carrying its ``n_yaws`` nodes (:class:`PositionPolicy`)."""
+    n_yaws: int = 4
+    """Yaws per position |D| of the graphs a ``position``-token network takes."""
 
     def __post_init__(self) -> None:
+        require(self.tokens in TOKEN_KINDS, f"tokens must be one of {', '.join(TOKEN_KINDS)}")
+        require(self.n_yaws >= 1, "n_yaws must be >= 1")
         require(self.embed_dim >= 1, "embed_dim must be >= 1")
         require(self.n_heads >= 1, "n_heads must be >= 1")
         require(self.embed_dim % self.n_heads == 0, "embed_dim must be divisible by n_heads")
@@ -101,9 +118,11 @@ class PolicyOutput(NamedTuple):
     c: torch.Tensor
 
 
-def augment_features(nodes: torch.Tensor, legal: torch.Tensor, ucb_beta: float) -> torch.Tensor:
+def augment_features(
+    nodes: torch.Tensor, legal: torch.Tensor, ucb_beta: float, current: torch.Tensor
+) -> torch.Tensor:
     """Append derived features: std, UCB, UCB-per-cost relative to the best legal node,
-    the legal flag and the offset from the current position (``B x L x F'``)."""
+    the legal flag and the offset from the current node's position (``B x L x F'``)."""
     mean = nodes[..., _COL["mean"]]
     std = nodes[..., _COL["var"]].clamp_min(0.0).sqrt()
     ucb = mean + ucb_beta * std
@@ -112,8 +131,8 @@ def augment_features(nodes: torch.Tensor, legal: torch.Tensor, ucb_beta: float) 
     best = score.amax(dim=-1, keepdim=True).clamp_min(torch.finfo(score.dtype).tiny)
     rel = score / best
     pos = nodes[..., _COL["x"] : _COL["z"] + 1]
-    # the current position is position 0 (node 0 is always one of its yaws)
-    offset = pos - pos[:, :1, :]
+    batch = torch.arange(nodes.shape[0], device=nodes.device)
+    offset = pos - pos[batch, current][:, None, :]
     return torch.cat(
         [
             nodes,
@@ -166,7 +185,7 @@ class AttentionPolicy(nn.Module):
         """Log-probabilities over the nodes and the value of ``B`` graphs."""
         cfg = self.config
         pad = ~x.valid
-        feats = augment_features(x.nodes, x.legal, cfg.ucb_beta)
+        feats = augment_features(x.nodes, x.legal, cfg.ucb_beta, x.current)
         emb = self.encoder(self.embed(feats), src_key_padding_mask=pad)
         budget_after = x.nodes[..., _COL["budget_after"]]
         state = torch.stack([budget_after, x.mu_th[:, None].expand_as(budget_after)], dim=-1)
@@ -185,3 +204,63 @@ class AttentionPolicy(nn.Module):
         log_probs = torch.log_softmax(logits, dim=-1)
         value = self.value_head(dec.squeeze(1)).squeeze(-1)
         return PolicyOutput(log_probs, value, h, c)
+
+
+class PositionPolicy(AttentionPolicy):
+    """The actor-critic with one encoder token per position (``tokens: position``).
+
+    Node ``i`` of the input is position ``i // |D|`` with yaw ``i % |D|`` (the layout of
+    every graph kind). A token is the concatenation of its ``|D|`` nodes' input features;
+    the planning state is the ``|D|`` budgets after its nodes and ``mu_th``; the LSTM
+    reads the current position's token; the pointer key of yaw ``y`` of a position is
+    ``W_y e_p``. A position is padding when none of its nodes is valid.
+    """
+
+    def __init__(self, config: PolicyConfig | None = None) -> None:
+        super().__init__(config)
+        cfg = self.config
+        d, n_yaw = cfg.embed_dim, cfg.n_yaws
+        self.embed = nn.Linear(n_yaw * N_INPUT_FEATURES, d)
+        self.plan_embed = nn.Linear(n_yaw + 1, d)
+        self.pointer_k = nn.Linear(d, n_yaw * d, bias=False)
+
+    def forward(self, x: PolicyInput) -> PolicyOutput:
+        """Log-probabilities over the nodes and the value of ``B`` graphs."""
+        cfg = self.config
+        n_batch, n_nodes, _ = x.nodes.shape
+        n_yaw = cfg.n_yaws
+        if n_nodes % n_yaw:
+            raise ValueError(
+                f"a position-token policy for {n_yaw} yaws got {n_nodes} nodes "
+                f"(not a multiple of {n_yaw})"
+            )
+        n_pos = n_nodes // n_yaw
+        feats = augment_features(x.nodes, x.legal, cfg.ucb_beta, x.current)
+        tokens = feats.reshape(n_batch, n_pos, n_yaw * feats.shape[-1])
+        pad = ~x.valid.reshape(n_batch, n_pos, n_yaw).any(dim=-1)
+        emb = self.encoder(self.embed(tokens), src_key_padding_mask=pad)
+        budget_after = x.nodes[..., _COL["budget_after"]].reshape(n_batch, n_pos, n_yaw)
+        mu_th = x.mu_th[:, None, None].expand(n_batch, n_pos, 1)
+        emb = emb + self.plan_embed(torch.cat([budget_after, mu_th], dim=-1))
+        batch = torch.arange(n_batch, device=emb.device)
+        cur = emb[batch, torch.div(x.current, n_yaw, rounding_mode="floor")]
+        h, c = self.lstm(cur, (x.h, x.c))
+        q = self.query(torch.cat([cur, h], dim=-1))[:, None, :]
+        att, _ = self.decoder(q, emb, emb, key_padding_mask=pad, need_weights=False)
+        dec = self.decoder_norm(att + q)
+        qp = self.pointer_q(dec).squeeze(1)
+        kp = self.pointer_k(emb).reshape(n_batch, n_pos, n_yaw, cfg.embed_dim)
+        scores = torch.einsum("bd,bpyd->bpy", qp, kp).reshape(n_batch, n_nodes)
+        logits = cfg.tanh_clip * torch.tanh(scores / math.sqrt(cfg.embed_dim))
+        logits = logits.masked_fill(~pointer_mask(x.legal, x.valid), float("-inf"))
+        log_probs = torch.log_softmax(logits, dim=-1)
+        value = self.value_head(dec.squeeze(1)).squeeze(-1)
+        return PolicyOutput(log_probs, value, h, c)
+
+
+def build_policy(config: PolicyConfig | None = None) -> AttentionPolicy:
+    """The network ``config.tokens`` names: node tokens or position tokens."""
+    config = config or PolicyConfig()
+    if config.tokens == "position":
+        return PositionPolicy(config)
+    return AttentionPolicy(config)

@@ -57,7 +57,7 @@ from ipp3d.policy.checkpoint import (
 )
 from ipp3d.policy.imitation import ImitationConfig, TeacherFactory, warm_start
 from ipp3d.policy.inputs import concat, policy_input
-from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput
+from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput, build_policy
 from ipp3d.policy.rollout import EnvFactory, EpisodeConfig, TrainingEnvFactory, Trajectory
 from ipp3d.policy.run_log import RunLogger, Warn, warn_runtime
 from ipp3d.policy.stop import StopOnSignal, TrainingInterrupted
@@ -328,7 +328,7 @@ class Trainer:
         init_gen = torch.Generator().manual_seed(base_seed)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(torch.randint(TORCH_INIT_SEED_BOUND, (1,), generator=init_gen)))
-            self.policy = AttentionPolicy(config.policy)
+            self.policy = build_policy(config.policy)
         self.generator = torch.Generator().manual_seed(base_seed + MINIBATCH_SEED_OFFSET)
         self._imitation_seed = base_seed + IMITATION_SEED_OFFSET
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.ppo.lr)

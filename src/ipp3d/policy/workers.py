@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from ipp3d._parent_watch import exit_with_parent
-from ipp3d.policy.network import AttentionPolicy, PolicyConfig
+from ipp3d.policy.network import PolicyConfig, build_policy
 from ipp3d.policy.rollout import EnvFactory, Trajectory, run_episode
 
 Weights = dict[str, np.ndarray]
@@ -51,7 +51,7 @@ class RolloutWorker:
             threadpool_limits(threads)
         self.factory = factory
         self.env = factory.build()
-        self.policy = AttentionPolicy(policy_config).eval()
+        self.policy = build_policy(policy_config).eval()
         self.run_seed = run_seed
 
     def run(self, weights: Weights, episodes: Sequence[int]) -> list[Trajectory]:

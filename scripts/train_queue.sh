@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Train the paper-evidence policies one after the other, resuming any that stopped.
+#
+#   bash scripts/train_queue.sh [--workers N] NAME [NAME ...]
+#
+# NAME is a config under configs/ or configs/ablation/ (without .yaml); its run folder is
+# runs/NAME. A run with a checkpoint is resumed with its own config.yaml, a finished run
+# (its checkpoint at the config's total_steps) is skipped, so the same command continues
+# a queue after an interruption. SIGTERM/SIGINT stop the current run with a checkpoint and
+# end the queue. The selection (`ipp3d validate`) is left to the caller.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+workers=1
+if [ "${1:-}" = "--workers" ]; then
+  workers=$2
+  shift 2
+fi
+[ $# -ge 1 ] || { echo "usage: $0 [--workers N] NAME [NAME ...]" >&2; exit 2; }
+IPP3D=${IPP3D:-.venv/bin/ipp3d}
+export OPENBLAS_NUM_THREADS=1
+stop=0
+trap 'stop=1' TERM INT
+for name in "$@"; do
+  config=""
+  for c in "configs/$name.yaml" "configs/ablation/$name.yaml"; do
+    [ -f "$c" ] && config=$c && break
+  done
+  [ -n "$config" ] || { echo "no config for $name under configs/ or configs/ablation/" >&2; exit 2; }
+  out="runs/$name"
+  if [ -f "$out/checkpoint/trainer.pt" ]; then
+    echo "== $name: resuming $out"
+    args=(--out "$out" --resume)
+  else
+    echo "== $name: training $config into $out"
+    args=(--config "$config" --out "$out")
+  fi
+  # the trainer handles SIGTERM itself (checkpoint, exit); forward ours to it
+  "$IPP3D" train "${args[@]}" --workers "$workers" --set torch_threads=1 &
+  pid=$!
+  trap 'stop=1; kill -TERM $pid 2>/dev/null || true' TERM INT
+  wait $pid || true
+  wait $pid 2>/dev/null || true
+  trap 'stop=1' TERM INT
+  [ $stop -eq 0 ] || { echo "== stopped during $name (checkpoint saved)"; exit 0; }
+done
+echo "== queue done"
