@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train the paper-evidence policies one after the other, resuming any that stopped.
 #
-#   bash scripts/train_queue.sh [--workers N] NAME [NAME ...]
+#   [TORCH_THREADS=T] bash scripts/train_queue.sh [--workers N] NAME [NAME ...]
 #
 # NAME is a config under configs/ or configs/ablation/ (without .yaml); its run folder is
 # runs/NAME. A run with a checkpoint is resumed with its own config.yaml, a finished run
@@ -35,7 +35,7 @@ for name in "$@"; do
     args=(--config "$config" --out "$out")
   fi
   # the trainer handles SIGTERM itself (checkpoint, exit); forward ours to it
-  "$IPP3D" train "${args[@]}" --workers "$workers" --set torch_threads=1 &
+  "$IPP3D" train "${args[@]}" --workers "$workers" --set torch_threads="${TORCH_THREADS:-1}" &
   pid=$!
   trap 'stop=1; kill -TERM $pid 2>/dev/null || true' TERM INT
   wait $pid || true

@@ -26,8 +26,10 @@ from ipp3d.planners import available_planners, make_planner
 from ipp3d.planners.base import AnytimePlanner, Planner
 from ipp3d.world import Pose, World
 
-MAY_COLLIDE = {"waypoints"}
-"""Planners that fly straight without avoiding obstacles."""
+MAY_COLLIDE = {"waypoints", "catnipp-g", "catnipp-ts"}
+"""Planners that fly straight without avoiding obstacles (the global graph ignores them)."""
+TINY_POSITION_NET = {"embed_dim": 16, "n_heads": 2, "ff_dim": 32, "tokens": "position"}
+"""An untrained position-token network for the global-graph planners."""
 CONTRACT_BUDGET = 1.5
 TIMED_STEP_TIME = 1.0
 """``step_time`` of the contract run (fake seconds: see ``TICKS_PER_STEP``)."""
@@ -63,6 +65,16 @@ def planner_options(name: str, tmp_path: Path, timed: bool = True) -> dict:
         path.write_text(json.dumps([[0.1, 0.1, 0.2, 0.0], [0.3, 0.2, 0.2, 1.5708]]))
         return {"path": str(path)}
     options: dict = {}
+    if name.startswith("catnipp"):
+        import torch
+
+        from ipp3d.policy.checkpoint import save_policy
+        from ipp3d.policy.network import PolicyConfig, build_policy
+
+        weights = tmp_path / "global.safetensors"
+        torch.manual_seed(0)
+        save_policy(weights, build_policy(PolicyConfig(**TINY_POSITION_NET)))
+        options["checkpoint"] = str(weights)
     cls_config = make_planner_config_fields(name)
     if "step_time" in cls_config:
         options["step_time"] = TIMED_STEP_TIME if timed else 10.0
@@ -98,7 +110,7 @@ def test_planner_contract(planner_name: str, test_world: World, tmp_path: Path) 
     options = planner_options(planner_name, tmp_path)
     planner = make_planner(planner_name, options)
     clock = _timed_by_clock(planner)
-    mission = Mission(test_world, config, seed=0)
+    mission = Mission(test_world, planner.mission_config(config), seed=0)
     planner.reset(mission, np.random.default_rng(0))
     while not planner.finished(mission):
         reads = clock.reads if clock is not None else 0

@@ -92,12 +92,6 @@ class RLConfig(PlannerConfig):
 
     def __post_init__(self) -> None:
         require(self.threads >= 1, "threads must be >= 1")
-        if self.checkpoint is None:
-            known = shipped_models()
-            require(
-                self.model in known,
-                f"model: no shipped policy {self.model!r} (shipped: {', '.join(known)})",
-            )
 
 
 @register
@@ -115,6 +109,13 @@ class RLPlanner(Planner):
         torch.set_num_threads(self.config.threads)
         from ipp3d.policy import inputs  # noqa: F401  (imported before planning)
 
+        if self.config.checkpoint is None:
+            known = shipped_models()
+            if self.config.model not in known:
+                raise ConfigError(
+                    f"{self.name}.model: no shipped policy {self.config.model!r} "
+                    f"(shipped: {', '.join(known)})"
+                )
         path = resolve_checkpoint(self.config.checkpoint, self.config.model)
         if not path.is_file():
             raise CheckpointError(f"{path}: policy checkpoint not found")

@@ -155,6 +155,12 @@ class TrainConfig(Config):
         require(self.workers >= 0, "workers must be >= 0")
         require(self.torch_threads >= 1, "torch_threads must be >= 1")
         require(self.checkpoint_every_s > 0, "checkpoint_every_s must be > 0")
+        n_yaws = len(self.mission.graph.yaws)
+        require(
+            self.policy.tokens != "position" or self.policy.n_yaws == n_yaws,
+            f"policy.n_yaws must equal the {n_yaws} yaws of mission.graph.yaws "
+            "for a position-token policy",
+        )
 
 
 # -- 2. envs ------------------------------------------------------------------------------
