@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from ipp3d.belief.gp import GPConfig, IncrementalGP, fantasise
+from ipp3d.cli.train_cmd import greedy_teacher
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.graph import GraphConfig
@@ -17,8 +18,11 @@ from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
 from ipp3d.planners.catnipp import CatnippTS
 from ipp3d.policy.checkpoint import load_policy, save_policy
+from ipp3d.policy.imitation import ImitationConfig
 from ipp3d.policy.network import PolicyConfig, PolicyInput, PositionPolicy, build_policy
+from ipp3d.policy.ppo import train
 from ipp3d.world import World
+from training_configs import tiny_mission_config
 
 TINY = PolicyConfig(embed_dim=16, n_heads=2, ff_dim=32, tokens="position")
 SMALL_GLOBAL = GraphConfig(kind="global", global_positions=30, global_neighbours=6)
@@ -169,3 +173,19 @@ def test_position_policy_refuses_a_graph_with_other_yaws(test_world: World, weig
     planner = make_planner("rl", {"checkpoint": weights})
     with pytest.raises(ConfigError, match="for 4 yaws cannot plan on a graph with 2 yaws"):
         planner.reset(mission, np.random.default_rng(0))
+
+
+def test_a_global_policy_trains_with_its_warm_start_and_plans(
+    tmp_path: Path, test_world: World
+) -> None:
+    base = tiny_mission_config(
+        policy=dataclasses.replace(TINY),
+        imitation=ImitationConfig(episodes=2, epochs=1, batch_episodes=2),
+    )
+    config = base.replace(mission=base.mission.replace(graph=SMALL_GLOBAL))
+    trainer = train(config, tmp_path / "run", teacher=greedy_teacher)
+    assert trainer.update_count == 1
+    assert isinstance(trainer.policy, PositionPolicy)
+    planner = make_planner("catnipp-g", {"checkpoint": str(tmp_path / "run")})
+    result = run_mission(test_world, planner, MissionConfig(budget=1.0), seed=0)
+    assert result.mission.steps > 0
