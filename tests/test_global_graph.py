@@ -16,7 +16,7 @@ from ipp3d.graph.global_graph import GlobalGraphBuilder, knn_links
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.world import Pose, World
 from ipp3d.world.traversal import segment_blocked, traversal_buffer
-from ipp3d.world.voxels import FREE
+from ipp3d.world.voxels import FREE, OCCUPIED
 
 GLOBAL = GraphConfig(kind="global", global_positions=40, global_neighbours=6)
 
@@ -130,3 +130,17 @@ def test_off_roadmap_pose_plans_from_the_nearest_position(test_world: World) -> 
     assert g.current // g.n_yaws == 7
     # moving onto the nearest position is legal, with any yaw
     assert g.legal[7 * g.n_yaws : 8 * g.n_yaws].all()
+
+
+def test_the_camera_inside_a_tree_sees_only_its_own_voxel(test_world: World) -> None:
+    from ipp3d.sensing.models import make_sensor
+    from ipp3d.world.voxels import UNKNOWN
+
+    res = test_world.resolution
+    i, j, k = np.argwhere(test_world.labels == OCCUPIED)[0]
+    inside = Pose((i + 0.5) / res, (j + 0.5) / res, (k + 0.5) / res, 0.0)
+    belief = np.full(test_world.labels.shape, UNKNOWN, dtype=test_world.labels.dtype)
+    reading = make_sensor(MissionConfig().sensor, test_world).observe(inside, belief)
+    seen = np.argwhere(belief != UNKNOWN)
+    assert seen.tolist() == [[i, j, k]]
+    assert reading.visible.shape[0] == 0
