@@ -7,7 +7,9 @@
 # runs/NAME. A run with a checkpoint is resumed with its own config.yaml, a finished run
 # (its checkpoint at the config's total_steps) is skipped, so the same command continues
 # a queue after an interruption. SIGTERM/SIGINT stop the current run with a checkpoint and
-# end the queue. The selection (`ipp3d validate`) is left to the caller.
+# end the queue. A run that another process is training (its folder lock) is skipped, so
+# two queues on two cores may share names. The selection (`ipp3d validate`) is left to
+# the caller.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 workers=1

@@ -352,3 +352,17 @@ def test_crafted_sizes_are_rejected_before_any_network_is_built(
     with pytest.raises(CheckpointError, match=r"embed_dim=1000000000000 is implausible"):
         load_policy(absurd)
     assert load_policy(source).config == SMALL_NET
+
+
+def test_a_second_training_in_the_same_folder_is_refused(tmp_path: Path) -> None:
+    from ipp3d.errors import OutputError
+    from ipp3d.io import exclusive_folder
+    from ipp3d.policy.ppo import train
+
+    run = tmp_path / "run"
+    run.mkdir()
+    with exclusive_folder(run, "held"), pytest.raises(OutputError, match="another training"):
+        train(tiny_mission_config(), run)
+    assert not (run / "checkpoint").exists()
+    train(tiny_mission_config(), run)  # released: the folder trains again
+    assert (run / "checkpoint").is_dir()

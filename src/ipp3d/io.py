@@ -25,6 +25,14 @@ from typing import Any
 
 from ipp3d.errors import OutputError
 
+try:  # POSIX advisory locks; elsewhere folders are not locked
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX
+    fcntl = None  # type: ignore[assignment]
+
+LOCK_FILE = ".lock"
+"""Name of the lock file :func:`exclusive_folder` holds in a folder."""
+
 _NEW_FILE_MODE = 0o666
 """Mode requested for a new regular file before the umask is applied (as ``open`` does)."""
 
@@ -157,3 +165,25 @@ def writing_output(path: Path, flag: str = "--out") -> Iterator[None]:
         yield
     except OSError as exc:
         raise output_error(path, exc, flag) from None
+
+
+@contextlib.contextmanager
+def exclusive_folder(folder: Path, busy: str) -> Iterator[None]:
+    """Hold ``folder``'s lock file while the block runs; another holder is an OutputError
+    with the message ``busy`` (what runs there and what to do).
+
+    The lock is an ``flock`` on :data:`LOCK_FILE`, so the operating system releases it
+    when the process exits, however it dies.
+    """
+    if fcntl is None:
+        yield
+        return
+    fd = os.open(Path(folder) / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputError(busy) from None
+        yield
+    finally:
+        os.close(fd)

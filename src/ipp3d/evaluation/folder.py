@@ -29,16 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from ipp3d.errors import ConfigError, OutputError
-from ipp3d.io import atomic_write_text
+from ipp3d.errors import ConfigError
+from ipp3d.io import LOCK_FILE as LOCK_FILE
+from ipp3d.io import atomic_write_text, exclusive_folder
 from ipp3d.mission.config import MissionConfig
 from ipp3d.planners.base import make_planner, planner_class
 from ipp3d.seeding import TEST_SEED0
-
-try:
-    import fcntl
-except ImportError:  # not POSIX: folders are not locked
-    fcntl = None  # type: ignore[assignment]
 
 CURVE_STEP = 0.25
 """Spacing of the budget grid of the discovery curves."""
@@ -64,8 +60,6 @@ PROTOCOL_FILE = "protocol.json"
 """What the folder measures (:meth:`Protocol.fingerprint`), written before any mission."""
 MISSIONS_FILE = "missions.csv"
 """One row per finished mission (:data:`MISSION_COLUMNS`), appended as each finishes."""
-LOCK_FILE = ".lock"
-"""Held (``flock``) by the benchmark running in a folder; released when it exits or dies."""
 SHARED_FIELDS = ("scenario", "budget", "seed0", "config")
 """Protocol fields every ``protocol.json`` records besides ``planners``."""
 _INT_COLUMNS = ("targets_found", "targets_total", "steps", "collisions")
@@ -342,27 +336,12 @@ def read_folder(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
     return protocol, found.rows
 
 
-@contextlib.contextmanager
-def folder_lock(out: Path) -> Iterator[None]:
-    """Hold ``out``'s lock file while the block runs; another holder is an OutputError.
-
-    The lock is an ``flock`` on :data:`LOCK_FILE`, so the operating system releases it
-    when the process exits, however it dies.
-    """
-    if fcntl is None:
-        yield
-        return
-    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise OutputError(
-                f"another benchmark is running in {out}; wait for it or use another --out"
-            ) from None
-        yield
-    finally:
-        os.close(fd)
+def folder_lock(out: Path) -> contextlib.AbstractContextManager[None]:
+    """Hold ``out``'s lock file while the block runs; another holder is an OutputError
+    (:func:`ipp3d.io.exclusive_folder`)."""
+    return exclusive_folder(
+        out, f"another benchmark is running in {out}; wait for it or use another --out"
+    )
 
 
 def open_folder(protocol: Protocol, out: Path) -> MissionLog:

@@ -40,7 +40,7 @@ import yaml
 
 from ipp3d.config import Config, require
 from ipp3d.errors import CheckpointError, ConfigError
-from ipp3d.io import atomic_write_text, write_csv
+from ipp3d.io import atomic_write_text, exclusive_folder, write_csv
 from ipp3d.mission.config import MissionConfig
 from ipp3d.policy.checkpoint import (
     POLICY_FILE,
@@ -549,7 +549,8 @@ def train(
     """Train until ``config.total_steps``, checkpointing under ``out/checkpoint``.
 
     Resuming requires ``config`` to match the run's ``config.yaml`` outside
-    :data:`RESUME_MUTABLE_FIELDS` (ConfigError otherwise). A SIGINT or SIGTERM ends the
+    :data:`RESUME_MUTABLE_FIELDS` (ConfigError otherwise). One training at a time holds
+    ``out`` (a file lock; a second is an OutputError). A SIGINT or SIGTERM ends the
     run after the current update with a checkpoint and raises :class:`TrainingInterrupted`.
     ``teacher`` builds the warm start's demonstrator; a new run with
     ``imitation.episodes > 0`` and no teacher is a ConfigError before anything is written.
@@ -564,12 +565,16 @@ def train(
     if resume and (saved := read_run_config(out)) is not None:
         check_resume_config(saved, config, out / CONFIG_FILE)
     out.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(config, factory, workers=workers, ray_address=ray_address, use_ray=use_ray)
-    try:
-        with StopOnSignal(lambda: trainer.update_count) as stop:
-            _run(trainer, out, ckpt, resume, on_update, warn, stop, teacher)
-    finally:
-        trainer.close()
+    busy = f"another training is running in {out}; wait for it or use another --out"
+    with exclusive_folder(out, busy):
+        trainer = Trainer(
+            config, factory, workers=workers, ray_address=ray_address, use_ray=use_ray
+        )
+        try:
+            with StopOnSignal(lambda: trainer.update_count) as stop:
+                _run(trainer, out, ckpt, resume, on_update, warn, stop, teacher)
+        finally:
+            trainer.close()
     return trainer
 
 

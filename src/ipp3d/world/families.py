@@ -7,6 +7,13 @@ scenario, for the command line, the benchmark, the Gymnasium env and training::
     make_scenario("grid", 7)                                  # the family's defaults
     make_scenario("random", 1000, OrchardConfig(n_trees=10))
     make_scenario("realistic-orchard", 0, RealisticOrchardConfig(n_apples=100))
+    make_scenario("rows", 1000, RowsOrchardConfig(n_rows=(4, 4)))
+
+The families: ``random`` (the test layout) and ``grid`` (the training layout), both
+configured by an :class:`OrchardConfig`; ``realistic-orchard`` (the photorealistic
+experiment's orchard); and the evaluation layouts of :mod:`ipp3d.world.layouts`, unlike
+the training grid, each with its own config class: ``clustered`` (a few dense groves),
+``rows`` (straight parallel rows) and ``uneven`` (trees of varying size and spacing).
 
 A config of another family's class is refused, never silently ignored.
 """
@@ -20,6 +27,14 @@ from typing import Any
 from ipp3d.config import Config
 from ipp3d.errors import ConfigError, Ipp3dError
 from ipp3d.world.generate import OrchardConfig, grid_orchard, random_orchard
+from ipp3d.world.layouts import (
+    ClusteredOrchardConfig,
+    RowsOrchardConfig,
+    UnevenOrchardConfig,
+    clustered_orchard,
+    rows_orchard,
+    uneven_orchard,
+)
 from ipp3d.world.realistic import RealisticOrchardConfig, realistic_orchard
 from ipp3d.world.scenario import Scenario
 
@@ -86,3 +101,6 @@ def make_scenario(family: str, seed: int, config: Config | None = None) -> Scena
 register_family("random", random_orchard, OrchardConfig)
 register_family("grid", grid_orchard, OrchardConfig)
 register_family("realistic-orchard", realistic_orchard, RealisticOrchardConfig)
+register_family("clustered", clustered_orchard, ClusteredOrchardConfig)
+register_family("rows", rows_orchard, RowsOrchardConfig)
+register_family("uneven", uneven_orchard, UnevenOrchardConfig)

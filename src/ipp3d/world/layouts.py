@@ -1,0 +1,351 @@
+"""Evaluation layouts: seeded orchards unlike the training grid, to test planners on.
+
+- ``clustered``: the trees stand in a few dense groves with wide empty gaps between them.
+- ``rows``: the trees stand in straight parallel rows (one random direction per world),
+  evenly spaced along each row, like a planted orchard with alleys between the rows.
+- ``uneven``: trees of strongly varying width and height, some next to each other and
+  the rest scattered, so that the spacing varies as much as the sizes.
+
+Each family is configured by its own config class around an :class:`OrchardConfig`
+holding the conventions it shares with the random layout: the number of trees, their
+size, the targets, the resolution, the side margin and the start pose. With the
+defaults a world has as many trees and targets as a random one (so that the share of
+targets discovered compares across families), every tree footprint keeps the random
+layout's clearance from the workspace sides (which keeps the start corner free), and
+the targets are placed on the tree surfaces exactly as in the random layout. A layout
+that cannot be built (trees that do not fit) is a ValueError.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ipp3d.config import Config, require
+from ipp3d.seeding import stream
+from ipp3d.world.generate import OrchardConfig, _orchard, _place_targets
+from ipp3d.world.pose import Pose
+from ipp3d.world.scenario import Scenario, Tree
+
+CLUSTERED_ORCHARD_STREAM = 17
+"""Stream key of the clustered layout's world seed: groves, tree positions and heights,
+fruit."""
+ROWS_ORCHARD_STREAM = 19
+"""Stream key of the row layout's world seed: row direction and count, jitter, fruit."""
+UNEVEN_ORCHARD_STREAM = 23
+"""Stream key of the uneven layout's world seed: tree sizes and positions, fruit."""
+
+GROVE_TRIES = 100
+"""Draws for one grove centre before the groves placed so far are drawn again."""
+_PARALLEL_EPS = 1e-12
+"""A row direction component below this counts as zero (the row is parallel to an axis)."""
+
+
+def _orchard_field() -> OrchardConfig:
+    return OrchardConfig()
+
+
+def _centre_bounds(orchard: OrchardConfig, width: float) -> tuple[float, float]:
+    """Where the centre of a tree of ``width`` may stand along x and y.
+
+    Its footprint keeps the clearance of a random layout's trees from the sides.
+    """
+    lo = orchard.centre_margin + 0.5 * (width - orchard.tree_width)
+    return lo, 1.0 - lo
+
+
+def _footprint_gaps(centres: np.ndarray, widths: np.ndarray, i: int) -> np.ndarray:
+    """Gap between the square footprint of tree ``i`` and those of trees ``0 .. i-1``.
+
+    A negative gap is an overlap; the footprints are axis-aligned squares, so the gap is
+    the Chebyshev distance of the centres less the two half widths.
+    """
+    dist = np.max(np.abs(centres[:i] - centres[i]), axis=1)
+    return dist - 0.5 * (widths[:i] + widths[i])
+
+
+def _split(n: int, parts: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` split into ``parts`` near-equal counts; random parts get the remainder."""
+    counts = np.full(parts, n // parts)
+    counts[rng.permutation(parts)[: n % parts]] += 1
+    return counts
+
+
+# -- clustered ------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class ClusteredOrchardConfig(Config):
+    """Parameters of the clustered layout: a few dense groves with gaps between them."""
+
+    orchard: OrchardConfig = dataclasses.field(default_factory=_orchard_field)
+    """Trees, targets, resolution, side margin and start as in the random layout (its
+    ``min_spacing`` and ``grid_centres`` are not used)."""
+    n_groves: tuple[int, int] = (2, 4)
+    """The number of groves is a uniform integer in this closed range; the trees are
+    split between them as evenly as possible."""
+    grove_area_per_tree: float = 0.009
+    """Each grove is a disc of this area per tree it holds (a random layout has about
+    0.03 per tree), lying inside the area where tree centres may stand."""
+    grove_gap: float = 0.15
+    """Smallest distance between the discs of two groves (the empty gaps between them)."""
+    tree_spacing: float = 0.08
+    """Minimum distance between tree centres (footprints never touch)."""
+
+    def __post_init__(self) -> None:
+        lo, hi = self.n_groves
+        require(1 <= lo <= hi, "n_groves must satisfy 1 <= low <= high")
+        require(self.grove_area_per_tree > 0, "grove_area_per_tree must be > 0")
+        require(self.grove_gap >= 0, "grove_gap must be >= 0")
+        require(
+            self.tree_spacing > self.orchard.tree_width,
+            "tree_spacing must exceed orchard.tree_width",
+        )
+
+
+def clustered_orchard(seed: int, config: ClusteredOrchardConfig | None = None) -> Scenario:
+    """The clustered layout: trees scattered in discs around a few grove centres."""
+    config = config or ClusteredOrchardConfig()
+    orchard = config.orchard
+    rng = np.random.default_rng(stream(seed, CLUSTERED_ORCHARD_STREAM))
+    n_groves = int(rng.integers(config.n_groves[0], config.n_groves[1] + 1))
+    sizes = _split(orchard.n_trees, n_groves, rng)
+    radii = np.sqrt(sizes * config.grove_area_per_tree / math.pi)
+    lo, hi = _centre_bounds(orchard, orchard.tree_width)
+    groves = _grove_centres(radii, lo, hi, config.grove_gap, rng, orchard.max_layout_tries)
+    centres: list[np.ndarray] = []
+    tries = orchard.max_layout_tries
+    for grove, radius, size in zip(groves, radii, sizes, strict=True):
+        placed = 0
+        while placed < size:
+            if tries == 0:
+                raise ValueError(
+                    f"could not place {orchard.n_trees} trees with spacing "
+                    f"{config.tree_spacing} in {n_groves} groves"
+                )
+            tries -= 1
+            r, phi = radius * math.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * math.pi)
+            c = grove + r * np.array((math.cos(phi), math.sin(phi)))
+            if all(np.linalg.norm(c - o) >= config.tree_spacing for o in centres):
+                centres.append(c)
+                placed += 1
+    return _orchard(centres, rng, orchard, name=f"clustered-{seed}")
+
+
+def _grove_centres(
+    radii: np.ndarray, lo: float, hi: float, gap: float, rng: np.random.Generator, tries: int
+) -> list[np.ndarray]:
+    """Centres of discs of ``radii`` inside ``[lo, hi]^2``, at least ``gap`` apart."""
+    if np.any(lo + radii > hi - radii):
+        raise ValueError(f"a grove of radius {radii.max():.3f} does not fit in the workspace")
+    while tries > 0:
+        centres: list[np.ndarray] = []
+        for r in radii:
+            for _ in range(GROVE_TRIES):
+                tries -= 1
+                c = rng.uniform(lo + r, hi - r, size=2)
+                if all(
+                    np.linalg.norm(c - o) >= r + ro + gap
+                    for o, ro in zip(centres, radii, strict=False)
+                ):
+                    centres.append(c)
+                    break
+            else:
+                break
+        if len(centres) == len(radii):
+            return centres
+    raise ValueError(f"could not place {len(radii)} groves {gap} apart")
+
+
+# -- rows -----------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class RowsOrchardConfig(Config):
+    """Parameters of the row layout: straight parallel rows of evenly spaced trees."""
+
+    orchard: OrchardConfig = dataclasses.field(default_factory=_orchard_field)
+    """Trees, targets, resolution, side margin and start as in the random layout (its
+    ``min_spacing`` and ``grid_centres`` are not used)."""
+    n_rows: tuple[int, int] = (3, 6)
+    """The number of rows is a uniform integer in this closed range, among the counts
+    whose rows hold all the trees at the given spacing in the world's row direction."""
+    min_gap: float = 0.02
+    """Smallest gap between the footprints of two neighbours in a row (one voxel at
+    resolution 50)."""
+    jitter: float = 0.005
+    """Each tree moves by up to this along x and y from its place in the row."""
+
+    def __post_init__(self) -> None:
+        lo, hi = self.n_rows
+        require(1 <= lo <= hi, "n_rows must satisfy 1 <= low <= high")
+        require(self.min_gap > 0, "min_gap must be > 0")
+        require(self.jitter >= 0, "jitter must be >= 0")
+
+
+def rows_orchard(seed: int, config: RowsOrchardConfig | None = None) -> Scenario:
+    """The row layout: parallel rows across the workspace, trees evenly spaced in each.
+
+    The rows are evenly spaced across the workspace in a random direction; each row
+    spans the area where tree centres may stand and gets a share of the trees in
+    proportion to its length, so that the spacing along the rows is about the same.
+    """
+    config = config or RowsOrchardConfig()
+    orchard = config.orchard
+    rng = np.random.default_rng(stream(seed, ROWS_ORCHARD_STREAM))
+    theta = rng.uniform(0.0, math.pi)
+    direction = np.array((math.cos(theta), math.sin(theta)))
+    # Along the row, footprints are this far apart per unit of centre distance.
+    chebyshev = float(np.max(np.abs(direction)))
+    need = (orchard.tree_width + config.min_gap + 2.0 * config.jitter) / chebyshev
+    layouts = {}
+    for n in range(config.n_rows[0], config.n_rows[1] + 1):
+        rows = _rows(n, direction, need, orchard)
+        if rows is not None:
+            layouts[n] = rows
+    if not layouts:
+        raise ValueError(
+            f"{orchard.n_trees} trees do not fit in {config.n_rows[0]} to "
+            f"{config.n_rows[1]} rows at {math.degrees(theta):.1f} degrees"
+        )
+    rows = layouts[int(rng.choice(sorted(layouts)))]
+    centres = []
+    for start, step, length, k in rows:
+        for i in range(k):
+            centres.append(start + (i + 0.5) * length / k * step)
+    lo, hi = _centre_bounds(orchard, orchard.tree_width)
+    shifts = rng.uniform(-config.jitter, config.jitter, size=(len(centres), 2))
+    placed = np.clip(np.array(centres).reshape(-1, 2) + shifts, lo, hi)
+    widths = np.full(len(placed), orchard.tree_width)
+    for i in range(len(placed)):
+        if np.any(_footprint_gaps(placed, widths, i) < config.min_gap):
+            raise ValueError(f"the rows are too close for trees {config.min_gap} apart")
+    return _orchard(list(placed), rng, orchard, name=f"rows-{seed}")
+
+
+def _rows(
+    n_rows: int, direction: np.ndarray, spacing: float, orchard: OrchardConfig
+) -> list[tuple[np.ndarray, np.ndarray, float, int]] | None:
+    """``n_rows`` evenly spaced rows along ``direction`` across the centres' square.
+
+    Each row is ``(start point, unit direction, length, number of trees)``. The trees are
+    split in proportion to the lengths (largest remainders first), no row holding more
+    than fit at ``spacing``; None when the rows cannot hold all the trees.
+    """
+    lo, hi = _centre_bounds(orchard, orchard.tree_width)
+    normal = np.array((-direction[1], direction[0]))
+    middle = np.full(2, 0.5 * (lo + hi))
+    half_width = 0.5 * (hi - lo) * float(np.sum(np.abs(direction)))
+    segments = []
+    for j in range(n_rows):
+        point = middle + (-half_width + (j + 0.5) * 2.0 * half_width / n_rows) * normal
+        s_lo, s_hi = -math.inf, math.inf
+        for axis in range(2):
+            if abs(direction[axis]) < _PARALLEL_EPS:
+                continue
+            a = (lo - point[axis]) / direction[axis]
+            b = (hi - point[axis]) / direction[axis]
+            s_lo, s_hi = max(s_lo, min(a, b)), min(s_hi, max(a, b))
+        segments.append((point + s_lo * direction, max(0.0, s_hi - s_lo)))
+    lengths = np.array([length for _, length in segments])
+    capacity = np.floor(lengths / spacing).astype(np.int64)
+    if capacity.sum() < orchard.n_trees:
+        return None
+    share = orchard.n_trees * lengths / lengths.sum()
+    counts = np.minimum(np.floor(share).astype(np.int64), capacity)
+    for _ in range(orchard.n_trees - int(counts.sum())):
+        remainder = np.where(counts < capacity, share - counts, -np.inf)
+        counts[int(np.argmax(remainder))] += 1
+    return [
+        (start, direction, float(length), int(k))
+        for (start, length), k in zip(segments, counts, strict=True)
+    ]
+
+
+# -- uneven ---------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class UnevenOrchardConfig(Config):
+    """Parameters of the uneven layout: trees of varying size at varying spacing."""
+
+    orchard: OrchardConfig = dataclasses.field(default_factory=_orchard_field)
+    """Trees, targets, resolution, side margin and start as in the random layout; the
+    side margin holds for the footprint of ``orchard.tree_width``, so a wider tree stands
+    further in (``tree_width``, ``height_range``, ``min_spacing`` and ``grid_centres``
+    are not used)."""
+    width_range: tuple[float, float] = (0.04, 0.12)
+    """Tree widths (the side of the square footprint) are uniform in this range."""
+    height_range: tuple[float, float] = (0.1, 0.99)
+    """Tree heights are uniform in this range."""
+    close_fraction: float = 0.4
+    """Each tree after the first stands next to an earlier one with this probability,
+    otherwise anywhere (away from the others)."""
+    min_gap: float = 0.02
+    """Smallest gap between two footprints (one voxel at resolution 50)."""
+    close_gap: float = 0.04
+    """A tree next to another leaves a gap uniform in ``[min_gap, close_gap]``."""
+    spread_gap: float = 0.06
+    """A tree placed anywhere keeps at least this gap from every footprint placed before,
+    so that the close groups stand apart and some trees stand alone."""
+
+    def __post_init__(self) -> None:
+        w_lo, w_hi = self.width_range
+        require(0 < w_lo <= w_hi < 1, "width_range must satisfy 0 < low <= high < 1")
+        h_lo, h_hi = self.height_range
+        require(0 < h_lo <= h_hi <= 1, "height_range must satisfy 0 < low <= high <= 1")
+        lo, hi = _centre_bounds(self.orchard, w_hi)
+        require(lo < hi, "width_range: the widest tree must fit inside the side margin")
+        require(0 <= self.close_fraction <= 1, "close_fraction must be in [0, 1]")
+        require(self.min_gap > 0, "min_gap must be > 0")
+        require(self.close_gap >= self.min_gap, "close_gap must be >= min_gap")
+        require(self.spread_gap >= self.min_gap, "spread_gap must be >= min_gap")
+
+
+def uneven_orchard(seed: int, config: UnevenOrchardConfig | None = None) -> Scenario:
+    """The uneven layout: trees of random sizes, some next to others, some alone."""
+    config = config or UnevenOrchardConfig()
+    orchard = config.orchard
+    rng = np.random.default_rng(stream(seed, UNEVEN_ORCHARD_STREAM))
+    n = orchard.n_trees
+    widths = rng.uniform(*config.width_range, size=n)
+    heights = rng.uniform(*config.height_range, size=n)
+    centres = np.zeros((n, 2))
+    placed = 0
+    for _ in range(orchard.max_layout_tries):
+        if placed == n:
+            break
+        lo, hi = _centre_bounds(orchard, float(widths[placed]))
+        if placed and rng.uniform() < config.close_fraction:
+            j = int(rng.integers(placed))
+            apart = 0.5 * (widths[j] + widths[placed]) + rng.uniform(
+                config.min_gap, config.close_gap
+            )
+            phi = rng.uniform(0.0, 2.0 * math.pi)
+            offset = np.array((math.cos(phi), math.sin(phi)))
+            # the footprints' Chebyshev distance is ``apart``: the gap drawn above
+            c, gap = centres[j] + offset * apart / np.max(np.abs(offset)), config.min_gap
+        else:
+            c, gap = rng.uniform(lo, hi, size=2), config.spread_gap
+        if np.all((c >= lo) & (c <= hi)):
+            centres[placed] = c
+            if np.all(_footprint_gaps(centres, widths, placed) >= gap):
+                placed += 1
+    if placed < n:
+        raise ValueError(f"could not place {n} trees of widths up to {config.width_range[1]}")
+    trees = tuple(
+        Tree((float(c[0]), float(c[1])), float(w), float(h))
+        for c, w, h in zip(centres, widths, heights, strict=True)
+    )
+    bare = Scenario(
+        resolution=orchard.resolution,
+        expected_targets=orchard.expected_targets,
+        start=Pose.from_array(orchard.start),
+        trees=trees,
+        name=f"uneven-{seed}",
+    )
+    lo_t, hi_t = orchard.targets_range
+    targets = _place_targets(bare, int(rng.integers(lo_t, hi_t + 1)), rng, orchard.fruit_min_height)
+    return dataclasses.replace(bare, targets=targets)
