@@ -98,6 +98,9 @@ def test_validate_scores_every_snapshot_selects_and_resumes(
     chosen = run / "snapshots" / f"update-{int(best):05d}.safetensors"
     assert f"selected: {chosen}" in out
     assert (select_to / "policy.safetensors").read_bytes() == chosen.read_bytes()
+    # the run's record travels with the weights
+    for name in ("config.yaml", "metrics.csv", "validation.md", "validation.csv"):
+        assert (select_to / name).read_bytes() == (run / name).read_bytes(), name
     assert "**`snapshots/" in (run / "validation.md").read_text()
 
     # a mission scores exactly as `ipp3d benchmark` flies it: mission seed (world, trial)

@@ -73,7 +73,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--select-to",
         type=Path,
         metavar="DIR",
-        help="copy the selected snapshot to DIR/policy.safetensors",
+        help="copy the selected snapshot to DIR/policy.safetensors, with the run's config, "
+        "metrics, curve and validation record",
     )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     add_config_args(p)
@@ -107,5 +108,5 @@ def run(args: argparse.Namespace) -> int:
         )
         return EXIT_FAILED_MISSIONS
     if args.select_to is not None:
-        print(f"copied to {copy_selected(result, args.select_to)}")
+        print(f"copied to {copy_selected(result, args.select_to, args.run_dir)}")
     return 0

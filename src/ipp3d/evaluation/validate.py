@@ -526,10 +526,27 @@ def table_markdown(run_dir: Path, result: ValidationResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def copy_selected(result: ValidationResult, folder: Path) -> Path:
-    """Copy the selected snapshot to ``folder/policy.safetensors`` (atomically)."""
+RUN_RECORD_FILES = (
+    "config.yaml",
+    "metrics.csv",
+    "imitation.csv",
+    "training-curve.png",
+    "validation.csv",
+    "validation.md",
+)
+"""Files of a run folder that travel with a selected policy (a shipped model's record)."""
+
+
+def copy_selected(result: ValidationResult, folder: Path, run_dir: Path | None = None) -> Path:
+    """Copy the selected snapshot to ``folder/policy.safetensors`` (atomically), and the
+    run's record (:data:`RUN_RECORD_FILES` that exist in ``run_dir``) beside it."""
     from ipp3d.policy.checkpoint import POLICY_FILE
 
     target = Path(folder) / POLICY_FILE
     atomic_write_bytes(target, result.selected.snapshot.path.read_bytes())
+    if run_dir is not None:
+        for name in RUN_RECORD_FILES:
+            source = Path(run_dir) / name
+            if source.is_file():
+                atomic_write_bytes(Path(folder) / name, source.read_bytes())
     return target

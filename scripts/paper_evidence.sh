@@ -1,0 +1,119 @@
+#!/usr/bin/env bash
+# The paper's evidence (docs/results.md, Tables I-III): select each trained policy and run
+# its benchmarks. Every step is resumable: a selection is skipped once the model is
+# shipped, a benchmark folder resumes where it stopped (a complete one returns at once).
+#
+#   bash scripts/paper_evidence.sh [--workers N] STEP [STEP ...]
+#
+# STEP is one of
+#   select:NAME   ipp3d validate runs/NAME (finished training) into src/ipp3d/models/NAME
+#   bench:NAME    the main-protocol benchmark of the shipped model NAME (Tables II/III)
+#   table1-catnipp        CAtNIPP g. (25 x 20) and ts. (25 x 2) rows of Table I
+#   paper-baselines       Table I in the paper setting: random, greedy, dynamic-k20 zero-shot
+#   paper-search          ... the search planners and the oracle (25 x 2)
+#   paper-rl              ... rl with dynamic-k20-paper
+#   paper-catnipp         ... CAtNIPP g. and ts. (global-exploration, zero-shot)
+#   sweep                 the compute sweep of the search planners (benchmarks/compute_sweep.py)
+# NAME is a dynamic-kK, dynamic-k20-150k, dynamic-k20-exploration, dynamic-k20-paper,
+# global-full or global-exploration. The training itself is scripts/train_queue.sh.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export OPENBLAS_NUM_THREADS=1
+ipp3d=${IPP3D:-.venv/bin/ipp3d}
+python=${PYTHON:-.venv/bin/python}
+workers=1
+if [ "${1:-}" = "--workers" ]; then
+  workers=$2
+  shift 2
+fi
+[ $# -ge 1 ] || { sed -n 2,18p "$0" >&2; exit 2; }
+MAIN=(--worlds 25 --trials 20 --budget 10)
+FEW=(--worlds 25 --trials 2 --budget 10)
+SEARCH_OPTS=(--planner-option cmaes.step_time=0.1 --planner-option rig-tree.step_time=0.1
+  --planner-option mcts.step_time=0.1)
+
+# the graph a model is selected and evaluated on (its training graph; the global
+# policies on CAtNIPP's 200 positions)
+graph_of() {
+  case "$1" in
+    dynamic-k20-150k | dynamic-k20-exploration | dynamic-k20-paper) echo "--set graph.k=20" ;;
+    dynamic-k*) echo "--set graph.k=${1#dynamic-k}" ;;
+    global-*) echo "--set graph.kind=global --set graph.global_positions=200" ;;
+    *) echo "unknown model $1" >&2; exit 2 ;;
+  esac
+}
+run_of() {  # the training run of a model (dynamic-k20-150k is the K = 20 ablation run)
+  case "$1" in
+    dynamic-k20-150k) echo runs/dynamic-k20 ;;
+    *) echo "runs/$1" ;;
+  esac
+}
+setting_of() {  # the sensor setting a model is selected in
+  case "$1" in
+    dynamic-k20-paper) echo "--config configs/paper-setting.yaml" ;;
+    *) echo "" ;;
+  esac
+}
+
+for step in "$@"; do
+  echo "== $step"
+  case "$step" in
+    select:*)
+      name=${step#select:}
+      if [ -f "src/ipp3d/models/$name/policy.safetensors" ]; then
+        echo "already shipped: src/ipp3d/models/$name"
+        continue
+      fi
+      # shellcheck disable=SC2046
+      $ipp3d validate "$(run_of "$name")" --workers "$workers" $(setting_of "$name") \
+        $(graph_of "$name") --select-to "src/ipp3d/models/$name"
+      ;;
+    bench:*)
+      name=${step#bench:}
+      case "$name" in
+        global-*) planner=catnipp-g ;;
+        *) planner=rl ;;
+      esac
+      table=table2
+      case "$name" in *-exploration) table=table3 ;; esac
+      # shellcheck disable=SC2046
+      $ipp3d benchmark --planners "$planner" --planner-option "$planner.model=$name" \
+        $(graph_of "$name") "${MAIN[@]}" --workers "$workers" --out "docs/results/$table/$name"
+      ;;
+    table1-catnipp)
+      $ipp3d benchmark --planners catnipp-g --set graph.kind=global "${MAIN[@]}" \
+        --workers "$workers" --out docs/results/table1-catnipp/g
+      $ipp3d benchmark --planners catnipp-ts --set graph.kind=global "${FEW[@]}" \
+        --workers "$workers" --out docs/results/table1-catnipp/ts
+      ;;
+    paper-baselines)
+      $ipp3d benchmark --planners random,greedy,rl --config configs/paper-setting.yaml \
+        "${MAIN[@]}" --workers "$workers" --out docs/results/paper-setting/baselines
+      ;;
+    paper-search)
+      $ipp3d benchmark --planners oracle,cmaes,rig-tree,mcts "${SEARCH_OPTS[@]}" \
+        --config configs/paper-setting.yaml "${FEW[@]}" --workers "$workers" \
+        --out docs/results/paper-setting/search
+      ;;
+    paper-rl)
+      $ipp3d benchmark --planners rl --planner-option rl.model=dynamic-k20-paper \
+        --config configs/paper-setting.yaml "${MAIN[@]}" --workers "$workers" \
+        --out docs/results/paper-setting/rl
+      ;;
+    paper-catnipp)
+      $ipp3d benchmark --planners catnipp-g --config configs/paper-setting.yaml \
+        --set graph.kind=global "${MAIN[@]}" --workers "$workers" \
+        --out docs/results/paper-setting/catnipp-g
+      $ipp3d benchmark --planners catnipp-ts --config configs/paper-setting.yaml \
+        --set graph.kind=global "${FEW[@]}" --workers "$workers" \
+        --out docs/results/paper-setting/catnipp-ts
+      ;;
+    sweep)
+      $python benchmarks/compute_sweep.py --out docs/results/compute-sweep --workers "$workers"
+      ;;
+    *)
+      echo "unknown step $step" >&2
+      exit 2
+      ;;
+  esac
+done
