@@ -226,6 +226,40 @@ class IncrementalGP:
         cov -= a.T @ a
         return mean, cov
 
+    def predict_after(
+        self, actions: np.ndarray, branch: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and variance at ``q x 4`` actions after fantasised observations
+        at the ``d x 4`` poses ``branch`` (each at its predicted mean, so the mean does not
+        move). One whitening of the queries plus ``O(d^2 q)``: what a planner that rolls a
+        policy forward over simulated steps needs at every simulated graph."""
+        actions = np.asarray(actions, dtype=np.float64).reshape(-1, 4)
+        branch = np.asarray(branch, dtype=np.float64).reshape(-1, 4)
+        cfg = self.config
+        q = actions.shape[0]
+        if self._n:
+            wq = self.whitened(actions)
+            mean = wq.T @ self._w[: self._n]
+            var = cfg.prior_var - np.einsum("ij,ij->j", wq, wq)
+        else:
+            wq = None
+            mean, var = np.zeros(q), np.full(q, cfg.prior_var)
+        if branch.shape[0]:
+            xq = embed_actions(actions, cfg.yaw_scale)
+            xb = embed_actions(branch, cfg.yaw_scale)
+            s_bq = self.kernel(xb, xq)
+            s_bb = self.kernel(xb, xb)
+            if wq is not None:
+                wb = self.whitened(branch)
+                s_bq -= wb.T @ wq
+                s_bb -= wb.T @ wb
+            s_bb[np.diag_indices(branch.shape[0])] += cfg.noise_var
+            c = solve_triangular(
+                cholesky(s_bb, lower=True, check_finite=False), s_bq, lower=True, check_finite=False
+            )
+            var = var - np.einsum("ij,ij->j", c, c)
+        return mean, np.maximum(var, 0.0)
+
     def predict_var(self, actions: np.ndarray) -> np.ndarray:
         """Posterior variance only (what the exploration reward needs)."""
         return self.predict(actions)[1]

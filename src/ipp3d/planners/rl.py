@@ -21,6 +21,8 @@ from ipp3d.config import require
 from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
+from ipp3d.planners.lookahead import PolicyLookahead
+from ipp3d.planners.search import DEFAULT_INFO_WEIGHT
 
 SHIPPED_POLICY = "dynamic-k20"
 """Folder name of the default policy under ``ipp3d/models``."""
@@ -89,9 +91,21 @@ class RLConfig(PlannerConfig):
     """Policy weights (file or run folder) instead of a shipped ``model``."""
     threads: int = 1
     """torch threads for inference (one is fastest for a single small graph)."""
+    lookahead_samples: int = 1
+    """Paths rolled forward per decision with the policy over simulated graphs and GP
+    (:mod:`ipp3d.planners.lookahead`); 1 takes the most probable action (the paper)."""
+    lookahead_horizon: int = 4
+    """Actions per rolled-forward path."""
+    lookahead_info_weight: float = DEFAULT_INFO_WEIGHT
+    """Weight of the variance reduction in a path's information score."""
+    lookahead_per_cost: bool = True
+    """Score paths by information per unit of budget spent (else by total information)."""
 
     def __post_init__(self) -> None:
         require(self.threads >= 1, "threads must be >= 1")
+        require(self.lookahead_samples >= 1, "lookahead_samples must be >= 1")
+        require(self.lookahead_horizon >= 1, "lookahead_horizon must be >= 1")
+        require(self.lookahead_info_weight >= 0, "lookahead_info_weight must be >= 0")
 
 
 @register
@@ -122,6 +136,18 @@ class RLPlanner(Planner):
         self.path = path
         self.policy = _load(str(path.resolve()), path.stat().st_mtime_ns)
         self._state = self.policy.initial_state()
+        cfg = self.config
+        self.lookahead = (
+            PolicyLookahead(
+                self.policy,
+                cfg.lookahead_samples,
+                cfg.lookahead_horizon,
+                cfg.lookahead_info_weight,
+                cfg.lookahead_per_cost,
+            )
+            if cfg.lookahead_samples > 1
+            else None
+        )
 
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
@@ -142,4 +168,6 @@ class RLPlanner(Planner):
         with torch.no_grad():
             out = self.policy(policy_input(observe(mission), *self._state))
         self._state = (out.h, out.c)
+        if self.lookahead is not None:
+            return self.lookahead.decide(mission, out.log_probs, self._state, self.rng)
         return int(torch.argmax(out.log_probs[0]))
