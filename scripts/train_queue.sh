@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Train the paper-evidence policies one after the other, resuming any that stopped.
 #
-#   [TORCH_THREADS=T] bash scripts/train_queue.sh [--workers N] NAME [NAME ...]
+#   [TORCH_THREADS=T] [CHECKPOINT_EVERY_S=S] bash scripts/train_queue.sh [--workers N] NAME ...
 #
+# Runs use T torch threads (default 1) and checkpoint every S seconds (default 600: on a
+# shared core that is a policy snapshot every few updates, a few dozen per run).
 # NAME is a config under configs/ or configs/ablation/ (without .yaml); its run folder is
 # runs/NAME. A run with a checkpoint is resumed with its own config.yaml, a finished run
 # (its checkpoint at the config's total_steps) is skipped, so the same command continues
@@ -37,7 +39,8 @@ for name in "$@"; do
     args=(--config "$config" --out "$out")
   fi
   # the trainer handles SIGTERM itself (checkpoint, exit); forward ours to it
-  "$IPP3D" train "${args[@]}" --workers "$workers" --set torch_threads="${TORCH_THREADS:-1}" &
+  "$IPP3D" train "${args[@]}" --workers "$workers" --set torch_threads="${TORCH_THREADS:-1}" \
+    --set checkpoint_every_s="${CHECKPOINT_EVERY_S:-600}" &
   pid=$!
   trap 'stop=1; kill -TERM $pid 2>/dev/null || true' TERM INT
   wait $pid || true
