@@ -70,7 +70,9 @@ def draw(ax, scenario: Scenario, title: str, norm: Normalize) -> None:
 
 def figure(seed: int) -> bytes:
     """The PNG bytes of the four layouts of ``seed``."""
-    fig = Figure(figsize=(PANEL_INCHES * len(FAMILIES) + 1.0, PANEL_INCHES + 0.4))
+    fig = Figure(
+        figsize=(PANEL_INCHES * len(FAMILIES) + 1.0, PANEL_INCHES + 0.6), layout="constrained"
+    )
     FigureCanvasAgg(fig)
     norm = Normalize(0.0, 1.0)
     axes = fig.subplots(1, len(FAMILIES))

@@ -3,8 +3,9 @@
 - ``clustered``: the trees stand in a few dense groves with wide empty gaps between them.
 - ``rows``: the trees stand in straight parallel rows (one random direction per world),
   evenly spaced along each row, like a planted orchard with alleys between the rows.
-- ``uneven``: trees of strongly varying width and height, some next to each other and
-  the rest scattered, so that the spacing varies as much as the sizes.
+- ``uneven``: trees of strongly varying width and height in clumps of one to a few,
+  close together within a clump and further apart between clumps, so that the spacing
+  varies as much as the sizes.
 
 Each family is configured by its own config class around an :class:`OrchardConfig`
 holding the conventions it shares with the random layout: the number of trees, their
@@ -39,12 +40,13 @@ UNEVEN_ORCHARD_STREAM = 23
 
 GROVE_TRIES = 100
 """Draws for one grove centre before the groves placed so far are drawn again."""
+JAM_TRIES = 200
+"""Failed draws in a row for one tree before the trees placed so far are placed again
+(those of its grove in the clustered layout, all of them in the uneven one)."""
 _PARALLEL_EPS = 1e-12
 """A row direction component below this counts as zero (the row is parallel to an axis)."""
-
-
-def _orchard_field() -> OrchardConfig:
-    return OrchardConfig()
+_GAP_EPS = 1e-12
+"""Rounding slack of a gap check (a tree placed right next to another meets it exactly)."""
 
 
 def _centre_bounds(orchard: OrchardConfig, width: float) -> tuple[float, float]:
@@ -80,29 +82,26 @@ def _split(n: int, parts: int, rng: np.random.Generator) -> np.ndarray:
 class ClusteredOrchardConfig(Config):
     """Parameters of the clustered layout: a few dense groves with gaps between them."""
 
-    orchard: OrchardConfig = dataclasses.field(default_factory=_orchard_field)
+    orchard: OrchardConfig = dataclasses.field(default_factory=OrchardConfig)
     """Trees, targets, resolution, side margin and start as in the random layout (its
     ``min_spacing`` and ``grid_centres`` are not used)."""
-    n_groves: tuple[int, int] = (2, 4)
+    n_groves: tuple[int, int] = (2, 3)
     """The number of groves is a uniform integer in this closed range; the trees are
     split between them as evenly as possible."""
     grove_area_per_tree: float = 0.009
     """Each grove is a disc of this area per tree it holds (a random layout has about
     0.03 per tree), lying inside the area where tree centres may stand."""
-    grove_gap: float = 0.15
+    grove_gap: float = 0.18
     """Smallest distance between the discs of two groves (the empty gaps between them)."""
-    tree_spacing: float = 0.08
-    """Minimum distance between tree centres (footprints never touch)."""
+    min_gap: float = 0.02
+    """Smallest gap between two tree footprints (one voxel at resolution 50)."""
 
     def __post_init__(self) -> None:
         lo, hi = self.n_groves
         require(1 <= lo <= hi, "n_groves must satisfy 1 <= low <= high")
         require(self.grove_area_per_tree > 0, "grove_area_per_tree must be > 0")
         require(self.grove_gap >= 0, "grove_gap must be >= 0")
-        require(
-            self.tree_spacing > self.orchard.tree_width,
-            "tree_spacing must exceed orchard.tree_width",
-        )
+        require(self.min_gap > 0, "min_gap must be > 0")
 
 
 def clustered_orchard(seed: int, config: ClusteredOrchardConfig | None = None) -> Scenario:
@@ -115,23 +114,25 @@ def clustered_orchard(seed: int, config: ClusteredOrchardConfig | None = None) -
     radii = np.sqrt(sizes * config.grove_area_per_tree / math.pi)
     lo, hi = _centre_bounds(orchard, orchard.tree_width)
     groves = _grove_centres(radii, lo, hi, config.grove_gap, rng, orchard.max_layout_tries)
-    centres: list[np.ndarray] = []
-    tries = orchard.max_layout_tries
+    centres = np.zeros((orchard.n_trees, 2))
+    widths = np.full(orchard.n_trees, orchard.tree_width)
+    placed, tries = 0, orchard.max_layout_tries
     for grove, radius, size in zip(groves, radii, sizes, strict=True):
-        placed = 0
-        while placed < size:
+        first, stuck = placed, 0
+        while placed < first + size:
             if tries == 0:
                 raise ValueError(
-                    f"could not place {orchard.n_trees} trees with spacing "
-                    f"{config.tree_spacing} in {n_groves} groves"
+                    f"could not place {orchard.n_trees} trees {config.min_gap} apart "
+                    f"in {n_groves} groves"
                 )
             tries -= 1
             r, phi = radius * math.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * math.pi)
-            c = grove + r * np.array((math.cos(phi), math.sin(phi)))
-            if all(np.linalg.norm(c - o) >= config.tree_spacing for o in centres):
-                centres.append(c)
-                placed += 1
-    return _orchard(centres, rng, orchard, name=f"clustered-{seed}")
+            centres[placed] = grove + r * np.array((math.cos(phi), math.sin(phi)))
+            if np.all(_footprint_gaps(centres, widths, placed) >= config.min_gap):
+                placed, stuck = placed + 1, 0
+            elif (stuck := stuck + 1) == JAM_TRIES:
+                placed, stuck = first, 0  # the grove's trees block the rest: start it again
+    return _orchard(list(centres), rng, orchard, name=f"clustered-{seed}")
 
 
 def _grove_centres(
@@ -166,15 +167,16 @@ def _grove_centres(
 class RowsOrchardConfig(Config):
     """Parameters of the row layout: straight parallel rows of evenly spaced trees."""
 
-    orchard: OrchardConfig = dataclasses.field(default_factory=_orchard_field)
+    orchard: OrchardConfig = dataclasses.field(default_factory=OrchardConfig)
     """Trees, targets, resolution, side margin and start as in the random layout (its
     ``min_spacing`` and ``grid_centres`` are not used)."""
     n_rows: tuple[int, int] = (3, 6)
     """The number of rows is a uniform integer in this closed range, among the counts
-    whose rows hold all the trees at the given spacing in the world's row direction."""
+    whose rows can hold all the trees in the world's row direction (rows across a
+    diagonal are shorter, so fewer rows may not hold them)."""
     min_gap: float = 0.02
-    """Smallest gap between the footprints of two neighbours in a row (one voxel at
-    resolution 50)."""
+    """Smallest gap between two footprints, jitter included (one voxel at resolution
+    50)."""
     jitter: float = 0.005
     """Each tree moves by up to this along x and y from its place in the row."""
 
@@ -271,25 +273,25 @@ def _rows(
 class UnevenOrchardConfig(Config):
     """Parameters of the uneven layout: trees of varying size at varying spacing."""
 
-    orchard: OrchardConfig = dataclasses.field(default_factory=_orchard_field)
+    orchard: OrchardConfig = dataclasses.field(default_factory=OrchardConfig)
     """Trees, targets, resolution, side margin and start as in the random layout; the
     side margin holds for the footprint of ``orchard.tree_width``, so a wider tree stands
     further in (``tree_width``, ``height_range``, ``min_spacing`` and ``grid_centres``
     are not used)."""
-    width_range: tuple[float, float] = (0.04, 0.12)
+    width_range: tuple[float, float] = (0.03, 0.1)
     """Tree widths (the side of the square footprint) are uniform in this range."""
     height_range: tuple[float, float] = (0.1, 0.99)
     """Tree heights are uniform in this range."""
-    close_fraction: float = 0.4
-    """Each tree after the first stands next to an earlier one with this probability,
-    otherwise anywhere (away from the others)."""
+    clump_sizes: tuple[int, int] = (1, 3)
+    """The trees stand in clumps of a uniform integer number of trees in this closed
+    range (the last clump takes what is left); a clump of one is a tree alone."""
     min_gap: float = 0.02
-    """Smallest gap between two footprints (one voxel at resolution 50)."""
+    """Smallest gap between two footprints of one clump (one voxel at resolution 50)."""
     close_gap: float = 0.04
-    """A tree next to another leaves a gap uniform in ``[min_gap, close_gap]``."""
+    """Each tree of a clump after its first stands next to an earlier one of the clump,
+    leaving a gap uniform in ``[min_gap, close_gap]``."""
     spread_gap: float = 0.06
-    """A tree placed anywhere keeps at least this gap from every footprint placed before,
-    so that the close groups stand apart and some trees stand alone."""
+    """Smallest gap between the footprints of two clumps."""
 
     def __post_init__(self) -> None:
         w_lo, w_hi = self.width_range
@@ -298,7 +300,8 @@ class UnevenOrchardConfig(Config):
         require(0 < h_lo <= h_hi <= 1, "height_range must satisfy 0 < low <= high <= 1")
         lo, hi = _centre_bounds(self.orchard, w_hi)
         require(lo < hi, "width_range: the widest tree must fit inside the side margin")
-        require(0 <= self.close_fraction <= 1, "close_fraction must be in [0, 1]")
+        k_lo, k_hi = self.clump_sizes
+        require(1 <= k_lo <= k_hi, "clump_sizes must satisfy 1 <= low <= high")
         require(self.min_gap > 0, "min_gap must be > 0")
         require(self.close_gap >= self.min_gap, "close_gap must be >= min_gap")
         require(self.spread_gap >= self.min_gap, "spread_gap must be >= min_gap")
@@ -312,27 +315,36 @@ def uneven_orchard(seed: int, config: UnevenOrchardConfig | None = None) -> Scen
     n = orchard.n_trees
     widths = rng.uniform(*config.width_range, size=n)
     heights = rng.uniform(*config.height_range, size=n)
+    sizes: list[int] = []
+    while sum(sizes) < n:
+        sizes.append(int(rng.integers(config.clump_sizes[0], config.clump_sizes[1] + 1)))
+    clump = np.repeat(np.arange(len(sizes)), sizes)[:n]
+    firsts = np.searchsorted(clump, clump)  # the first tree of each tree's clump
     centres = np.zeros((n, 2))
-    placed = 0
+    placed = stuck = 0
     for _ in range(orchard.max_layout_tries):
         if placed == n:
             break
         lo, hi = _centre_bounds(orchard, float(widths[placed]))
-        if placed and rng.uniform() < config.close_fraction:
-            j = int(rng.integers(placed))
-            apart = 0.5 * (widths[j] + widths[placed]) + rng.uniform(
-                config.min_gap, config.close_gap
-            )
+        first = int(firsts[placed])
+        if placed == first:
+            c = rng.uniform(lo, hi, size=2)
+        else:
+            j = int(rng.integers(first, placed))
+            apart = 0.5 * (widths[j] + widths[placed])
+            apart += rng.uniform(config.min_gap, config.close_gap)
             phi = rng.uniform(0.0, 2.0 * math.pi)
             offset = np.array((math.cos(phi), math.sin(phi)))
-            # the footprints' Chebyshev distance is ``apart``: the gap drawn above
-            c, gap = centres[j] + offset * apart / np.max(np.abs(offset)), config.min_gap
-        else:
-            c, gap = rng.uniform(lo, hi, size=2), config.spread_gap
-        if np.all((c >= lo) & (c <= hi)):
-            centres[placed] = c
-            if np.all(_footprint_gaps(centres, widths, placed) >= gap):
-                placed += 1
+            # the footprints of trees j and ``placed`` are ``apart`` apart along x or y
+            c = centres[j] + offset * apart / np.max(np.abs(offset))
+        centres[placed] = c
+        need = np.where(clump[:placed] == clump[placed], config.min_gap, config.spread_gap)
+        if np.all((c >= lo) & (c <= hi)) and np.all(
+            _footprint_gaps(centres, widths, placed) >= need - _GAP_EPS
+        ):
+            placed, stuck = placed + 1, 0
+        elif (stuck := stuck + 1) == JAM_TRIES:
+            placed, stuck = 0, 0  # the trees so far leave no room: start again
     if placed < n:
         raise ValueError(f"could not place {n} trees of widths up to {config.width_range[1]}")
     trees = tuple(
