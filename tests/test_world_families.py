@@ -22,7 +22,7 @@ from ipp3d.world import (
     world_family,
 )
 
-FAMILIES = ("random", "grid", "realistic-orchard")
+FAMILIES = ("random", "grid", "realistic-orchard", "clustered", "rows", "uneven")
 SMALL = OrchardConfig(n_trees=3, targets_range=(6, 6))
 """A random/grid layout config that differs from the defaults."""
 

@@ -25,6 +25,12 @@ GRID_ORCHARD_STREAM = 2
 """The regular training grid: tree heights and fruit."""
 REALISTIC_ORCHARD_STREAM = 5
 """The realistic orchard: tree jitter and apples."""
+CLUSTERED_ORCHARD_STREAM = 17
+"""The clustered evaluation layout: groves, tree positions and heights, fruit."""
+ROWS_ORCHARD_STREAM = 19
+"""The row evaluation layout: row direction and count, jitter, fruit."""
+UNEVEN_ORCHARD_STREAM = 23
+"""The uneven evaluation layout: tree sizes and positions, fruit."""
 
 # -- stream keys extending a mission seed (one integer, or world seed and trial) ----------
 MISSION_STREAM = 3

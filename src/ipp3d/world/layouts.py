@@ -25,18 +25,15 @@ import math
 import numpy as np
 
 from ipp3d.config import Config, require
-from ipp3d.seeding import stream
+from ipp3d.seeding import (
+    CLUSTERED_ORCHARD_STREAM,
+    ROWS_ORCHARD_STREAM,
+    UNEVEN_ORCHARD_STREAM,
+    stream,
+)
 from ipp3d.world.generate import OrchardConfig, _orchard, _place_targets
 from ipp3d.world.pose import Pose
 from ipp3d.world.scenario import Scenario, Tree
-
-CLUSTERED_ORCHARD_STREAM = 17
-"""Stream key of the clustered layout's world seed: groves, tree positions and heights,
-fruit."""
-ROWS_ORCHARD_STREAM = 19
-"""Stream key of the row layout's world seed: row direction and count, jitter, fruit."""
-UNEVEN_ORCHARD_STREAM = 23
-"""Stream key of the uneven layout's world seed: tree sizes and positions, fruit."""
 
 GROVE_TRIES = 100
 """Draws for one grove centre before the groves placed so far are drawn again."""
