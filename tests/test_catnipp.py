@@ -189,3 +189,19 @@ def test_a_global_policy_trains_with_its_warm_start_and_plans(
     planner = make_planner("catnipp-g", {"checkpoint": str(tmp_path / "run")})
     result = run_mission(test_world, planner, MissionConfig(budget=1.0), seed=0)
     assert result.mission.steps > 0
+
+
+def test_mission_command_records_the_graph_it_flew(tmp_path: Path, weights: str) -> None:
+    import json
+
+    import yaml
+
+    from ipp3d.cli.main import main
+
+    out = tmp_path / "m"
+    argv = ["mission", "--planner", "catnipp-g", "--planner-option", f"checkpoint={weights}"]
+    assert main([*argv, "--seed", "1000", "--budget", "1", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["graph"] == "global"
+    assert summary["collisions"] >= 0
+    assert yaml.safe_load((out / "config.yaml").read_text())["graph"]["kind"] == "global"

@@ -140,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
 
     summary = result.summary(planner=args.planner, scenario=scenario_label, seed=args.seed)
+    config = result.mission.config  # as flown (a global-graph planner switches the graph)
+    summary["graph"] = config.graph.kind
     summary["sensor"] = config.sensor.model
     summary["occlusion"] = config.sensor.occlusion
     summary["arrival_shot"] = config.arrival_shot
