@@ -9,8 +9,10 @@ folders at the end:
 
 - ``sweep.csv`` / ``sweep.json``: planner, step_time (nominal s/decision), measured mean
   replanning s/step, % discovered mean and std, missions;
-- ``sweep.md``: the same as a table; ``sweep.png``: the figure (log seconds axis, search
-  planners as lines, ``rl`` and ``greedy`` as points at their measured time).
+- ``sweep.md``: the same as a table; ``sweep.png``: the figure (% discovered against the
+  measured seconds per decision on a log axis; search planners as lines, each point
+  labelled with its ``step_time``, ``rl`` and ``greedy`` as points). A planner whose
+  search ends early (converged, or out of candidates) uses less than its ``step_time``.
 
 A decision's wall-clock budget is only comparable on an otherwise idle core: run one
 worker per free core (``--workers``) and nothing else beside it.
@@ -83,11 +85,21 @@ def _plot(rows: list[dict], path: Path, title: str) -> None:
 
     fig, ax = plt.subplots(figsize=_FIGSIZE)
     for name in SEARCH:
-        pts = sorted(
-            (r["step_time"], r["discovered_pct_mean"]) for r in rows if r["planner"] == name
-        )
-        if pts:
-            ax.plot(*zip(*pts, strict=True), marker="o", label=f"{name} (step_time)")
+        mine = sorted((r for r in rows if r["planner"] == name), key=lambda r: r["step_time"])
+        if not mine:
+            continue
+        xs = [r["replan_s_mean"] for r in mine]
+        ys = [r["discovered_pct_mean"] for r in mine]
+        (line,) = ax.plot(xs, ys, marker="o", label=name)
+        for r, x, y in zip(mine, xs, ys, strict=True):
+            ax.annotate(
+                f"{r['step_time']:g} s",
+                (x, y),
+                textcoords="offset points",
+                xytext=(4, 4),
+                fontsize=7,
+                color=line.get_color(),
+            )
     for name, marker, colour in zip(LEARNED, ("*", "s"), ("black", "grey"), strict=True):
         for r in rows:
             if r["planner"] == name:
@@ -98,10 +110,10 @@ def _plot(rows: list[dict], path: Path, title: str) -> None:
                     color=colour,
                     s=120,
                     zorder=3,
-                    label=f"{name} (measured s/step)",
+                    label=name,
                 )
     ax.set_xscale("log")
-    ax.set_xlabel("seconds per decision")
+    ax.set_xlabel("measured seconds per decision (labels: the step_time given)")
     ax.set_ylabel("% targets discovered (mean)")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
