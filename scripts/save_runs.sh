@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Keep unfinished training runs in the repository so another machine can resume them.
+#
+#   bash scripts/save_runs.sh RUNS_DIR NAME [NAME ...]
+#
+# Copies RUNS_DIR/NAME (stop its training first: SIGTERM writes a checkpoint) to
+# models/NAME-run/: the checkpoint, config, metrics, warm-start log, curve, the validation
+# record if any, and the policy snapshots (the selection needs them); TensorBoard files
+# are left out. Resume with
+#   mkdir -p runs && cp -r models/NAME-run runs/NAME && bash scripts/train_queue.sh NAME
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ $# -ge 2 ] || { sed -n 2,11p "$0" >&2; exit 2; }
+runs=$1
+shift
+for name in "$@"; do
+  src="$runs/$name"
+  [ -f "$src/checkpoint/trainer.pt" ] || { echo "$src: no checkpoint" >&2; exit 1; }
+  dst="models/$name-run"
+  tmp="models/.$name-run.tmp"
+  rm -rf "$tmp"
+  mkdir -p "$tmp"
+  cp -r "$src/checkpoint" "$tmp/"
+  for f in config.yaml metrics.csv imitation.csv training-curve.png validation.csv \
+    validation.md README.md; do
+    if [ -f "$src/$f" ]; then cp "$src/$f" "$tmp/"; fi
+  done
+  for d in snapshots validation; do
+    if [ -d "$src/$d" ]; then cp -r "$src/$d" "$tmp/"; fi
+  done
+  rm -f "$tmp/.lock" "$tmp"/validation/.lock
+  rm -rf "$dst"
+  mv "$tmp" "$dst"
+  echo "$src -> $dst ($(du -sh "$dst" | cut -f1))"
+done
