@@ -235,3 +235,25 @@ def test_unreachable_ray_address_fails_in_seconds(
     with pytest.raises(ConfigError, match="cannot connect to Ray"):
         connect_ray(address)
     assert time.monotonic() - t0 < RAY_FAIL_S
+
+
+# -- folders recorded by an older version -------------------------------------------------
+def test_a_folder_recorded_before_new_config_fields_still_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "bench"
+    assert main(bench_argv(out, trials=1)) == 0
+    proto_path = out / "protocol.json"
+    proto = json.loads(proto_path.read_text())
+    for field in ("kind", "global_positions", "global_neighbours"):  # added later
+        del proto["config"]["graph"][field]
+    proto_path.write_text(json.dumps(proto))
+    assert main(bench_argv(out, trials=2)) == 0  # same protocol: resumes, one more trial
+    assert len(read_rows(out / "missions.csv")) == 2
+    proto["config"]["graph"]["from_the_future"] = 1
+    proto_path.write_text(json.dumps(proto))
+    capsys.readouterr()
+    assert main(bench_argv(out, trials=2)) == 2
+    err = capsys.readouterr().err
+    assert "protocol.json: recorded mission config not readable" in err
+    assert "from_the_future" in err

@@ -164,8 +164,22 @@ def curve_grid(budget: float) -> np.ndarray:
     return grid if math.isclose(grid[-1], budget) else np.append(grid, budget)
 
 
+def canonical_config(stored: Any, path: Path) -> dict[str, Any]:
+    """A recorded mission config as this version writes it: fields added since it was
+    recorded take their defaults (which is what the recording ran with), so an old folder
+    still matches the same protocol today. A field this version does not know is a
+    ConfigError naming the file."""
+    if not isinstance(stored, dict):
+        raise ConfigError(f"{path}: corrupt protocol file (config is not a mapping)")
+    try:
+        return json.loads(json.dumps(MissionConfig.from_dict(stored).to_dict()))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: recorded mission config not readable ({exc})") from None
+
+
 def read_protocol_file(path: Path) -> dict[str, Any]:
-    """A folder's ``protocol.json``, checked for the fields every benchmark records."""
+    """A folder's ``protocol.json``, checked for the fields every benchmark records; its
+    mission config in today's form (:func:`canonical_config`)."""
     try:
         stored = json.loads(path.read_text())
         dict(stored["planners"])
@@ -176,6 +190,7 @@ def read_protocol_file(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: corrupt protocol file") from None
     if missing:
         raise ConfigError(f"{path}: corrupt protocol file (no {', '.join(missing)})")
+    stored["config"] = canonical_config(stored["config"], path)
     return stored
 
 

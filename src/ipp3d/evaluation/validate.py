@@ -41,7 +41,7 @@ from typing import Any
 from ipp3d._parent_watch import exit_with_parent
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.benchmark import run_spec
-from ipp3d.evaluation.folder import MissionSpec
+from ipp3d.evaluation.folder import MissionSpec, canonical_config
 from ipp3d.io import atomic_write_bytes, atomic_write_text, write_csv
 from ipp3d.mission.config import MissionConfig
 from ipp3d.seeding import (
@@ -224,6 +224,8 @@ class ScoreLog:
                 stored = json.loads(proto_path.read_text())
             except json.JSONDecodeError:
                 raise ConfigError(f"{proto_path}: corrupt protocol file") from None
+            if isinstance(stored, dict) and "config" in stored:
+                stored["config"] = canonical_config(stored["config"], proto_path)
             diff = sorted(k for k in fingerprint if stored.get(k) != fingerprint[k])
             if diff:
                 raise ConfigError(
