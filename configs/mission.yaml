@@ -47,6 +47,7 @@ gp:
   yaw_scale: 0.7071067811865475
   initial_capacity: 256
 graph:
+  kind: dynamic  # dynamic (resampled around the robot) or global (CAtNIPP's roadmap)
   k: 20
   radius_min: 0.1
   radius_max: 0.3
@@ -59,6 +60,8 @@ graph:
   margin_voxels: 1
   max_sample_tries: 400
   sample_batch: 40
+  global_positions: 200  # global graph only: roadmap positions (plus the start)
+  global_neighbours: 20  # global graph only: k-NN links per position
 reward:
   alpha: 1.0
   delta: 0.01

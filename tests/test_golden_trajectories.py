@@ -9,6 +9,13 @@ that is meant to alter one planner's flight replaces exactly that planner's file
 Regenerate a planner's goldens (only when its behaviour is meant to change) with::
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python tests/test_golden_trajectories.py PLANNER ...
+
+A search that meets a near-tie can resolve it differently in another numerical
+environment (library builds, CPU): the same code then flies another, equally valid path.
+Such a world keeps a list of the flights recorded in the environments seen
+(``{"variants": [...]}``), and a flight passes when it equals one of them; add the
+current environment's flight of the failing worlds with ``--add-variant PLANNER ...``
+only after checking that the code did not change the planner.
 """
 
 from __future__ import annotations
@@ -80,23 +87,41 @@ def _golden_path(planner_name: str) -> Path:
 @pytest.mark.parametrize("world_name", list(WORLDS))
 @pytest.mark.parametrize("planner_name", list(PLANNER_OPTIONS))
 def test_trajectory_matches_the_golden(planner_name: str, world_name: str) -> None:
-    golden = json.loads(_golden_path(planner_name).read_text())[world_name]
+    variants = _variants(json.loads(_golden_path(planner_name).read_text())[world_name])
     flown = fly(planner_name, world_name)
+    if flown in variants:
+        return
+    golden = variants[0]  # report the differences against the first recording
     assert flown["targets_found"] == golden["targets_found"]
     assert len(flown["steps"]) == len(golden["steps"])
     for i, (got, want) in enumerate(zip(flown["steps"], golden["steps"], strict=True)):
         assert got == want, f"{planner_name} on {world_name}: step {i} differs"
 
 
-def regenerate(planner_names: list[str]) -> None:
-    """Rewrite the golden files of ``planner_names`` from the current code."""
+def _variants(entry: dict[str, Any]) -> list[dict[str, Any]]:
+    """The accepted flights of one world: one recording, or several environments' ones."""
+    return list(entry["variants"]) if "variants" in entry else [entry]
+
+
+def regenerate(planner_names: list[str], add_variant: bool = False) -> None:
+    """Rewrite the golden files of ``planner_names`` from the current code; with
+    ``add_variant`` keep the recorded flights and add the current one where it differs."""
     GOLDEN_DIR.mkdir(exist_ok=True)
     for name in planner_names:
-        flights = {world: fly(name, world) for world in WORLDS}
+        flights: dict[str, Any] = {world: fly(name, world) for world in WORLDS}
+        if add_variant:
+            recorded = json.loads(_golden_path(name).read_text())
+            for world, flight in flights.items():
+                known = _variants(recorded[world])
+                if flight not in known:
+                    known.append(flight)
+                flights[world] = known[0] if len(known) == 1 else {"variants": known}
         _golden_path(name).write_text(json.dumps(flights, indent=1) + "\n")
-        found = {world: flight["targets_found"] for world, flight in flights.items()}
-        print(f"{name}: targets found {found}")
+        print(f"{name}: written {_golden_path(name)}")
 
 
 if __name__ == "__main__":
-    regenerate(sys.argv[1:] or list(PLANNER_OPTIONS))
+    args = sys.argv[1:]
+    add = "--add-variant" in args
+    names = [a for a in args if a != "--add-variant"]
+    regenerate(names or list(PLANNER_OPTIONS), add_variant=add)
