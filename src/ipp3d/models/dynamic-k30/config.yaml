@@ -2,7 +2,7 @@ seed: 0
 total_steps: 150000
 episodes_per_update: 12
 workers: 2
-torch_threads: 2
+torch_threads: 1
 checkpoint_every_s: 180.0
 tensorboard: true
 keep_snapshots: true
@@ -26,6 +26,8 @@ policy:
   ff_dim: 512
   tanh_clip: 10.0
   ucb_beta: 1.0
+  tokens: node
+  n_yaws: 4
 imitation:
   episodes: 100
   epochs: 6
@@ -85,6 +87,7 @@ mission:
     yaw_scale: 0.7071067811865475
     initial_capacity: 256
   graph:
+    kind: dynamic
     k: 30
     radius_min: 0.1
     radius_max: 0.3
@@ -97,6 +100,8 @@ mission:
     margin_voxels: 1
     max_sample_tries: 400
     sample_batch: 40
+    global_positions: 200
+    global_neighbours: 20
   reward:
     alpha: 1.0
     delta: 0.1
