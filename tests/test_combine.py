@@ -58,8 +58,27 @@ def test_different_protocols_are_refused(folders: dict[str, Path], tmp_path: Pat
 
 
 def test_a_planner_in_two_folders_is_refused(folders: dict[str, Path], tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="planner 'random' is in both"):
+    with pytest.raises(ConfigError, match=r"planner 'random' is in both .* the same options"):
         combine([folders["a"], folders["a"]], tmp_path / "out")
+
+
+def test_one_planner_with_other_options_is_one_row_per_setting(
+    folders: dict[str, Path], tmp_path: Path
+) -> None:
+    wide = Protocol(
+        ("greedy",), "random", worlds=2, trials=1, budget=BUDGET,
+        planner_options={"greedy": {"ucb_beta": 3.0}},
+    )  # fmt: skip
+    run_benchmark(wide, tmp_path / "wide", workers=1, progress=False)
+    summary = combine([folders["b"], tmp_path / "wide"], tmp_path / "out")
+    assert set(summary) == {"greedy", "greedy (ucb_beta=3.0)"}
+    assert summary["greedy (ucb_beta=3.0)"]["options"] == {"ucb_beta": 3.0}
+    alone = json.loads((tmp_path / "wide" / "summary.json").read_text())["greedy"]
+    combined = summary["greedy (ucb_beta=3.0)"]
+    assert combined["discovered_pct_mean"] == alone["discovered_pct_mean"]
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "| greedy (ucb_beta=3.0) | 2 × 1 |" in table
+    assert "| greedy | 2 × 1 |" in table
 
 
 def test_bad_folders_are_clear_errors(

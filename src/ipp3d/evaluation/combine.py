@@ -2,8 +2,10 @@
 
 Planners are often benchmarked separately (a slow search planner with fewer trials, a new
 planner added months later). :func:`combine` checks that the folders measured the same
-thing (scenario, budget, first world seed, mission config), refuses a planner that appears
-in more than one folder, and writes a single ``summary.json``, ``table.md`` (with worlds ×
+thing (scenario, budget, first world seed, mission config), keeps a planner run in
+several folders with different options as one row per setting (labelled with its
+options, e.g. ``rl (model=dynamic-k10)``), refuses one run twice with the same options,
+and writes a single ``summary.json``, ``table.md`` (with worlds ×
 trials per planner, best first), ``curves.csv`` and ``curves.png``.
 """
 
@@ -46,7 +48,9 @@ def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
     read = [(Path(f), *read_folder(f)) for f in folders]
     first_dir, first, _ = read[0]
     owner: dict[str, Path] = {}
+    settings: dict[str, tuple[str, dict[str, Any]]] = {}
     rows: list[dict[str, str]] = []
+    names = [n for _, p, _ in read for n in p["planners"]]
     for folder, protocol, folder_rows in read:
         diff = [k for k in SHARED_FIELDS if protocol[k] != first[k]]
         if diff:
@@ -54,16 +58,22 @@ def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
                 f"{folder} and {first_dir} measured different protocols "
                 f"({', '.join(diff)} differ); only matching folders can be combined"
             )
-        for name in protocol["planners"]:
-            if name in owner:
-                raise ConfigError(f"planner {name!r} is in both {owner[name]} and {folder}")
-            owner[name] = folder
-        rows += [r for r in folder_rows if r["planner"] in protocol["planners"]]
+        for name, options in protocol["planners"].items():
+            # a planner run in several folders with other options is one row per setting
+            key = planner_label(name, options) if names.count(name) > 1 else name
+            if key in owner:
+                raise ConfigError(
+                    f"planner {name!r} is in both {owner[key]} and {folder} with the same options"
+                )
+            owner[key] = folder
+            settings[key] = (name, options)
+            rows += [{**r, "planner": key} for r in folder_rows if r["planner"] == name]
     planners = tuple(owner)
     summary = summarise(rows, planners)
     for name, s in summary.items():
         s["trials_per_world"] = s["missions"] // s["worlds"] if s["worlds"] else 0
         s["folder"] = str(owner[name])
+        s["planner"], s["options"] = settings[name]
     order = sorted(planners, key=lambda n: -(summary[n]["discovered_pct_mean"] or -math.inf))
     summary = {n: summary[n] for n in order}
     budget = float(first["budget"])
@@ -79,7 +89,6 @@ def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
 
 
 def _table(summary: dict[str, dict[str, Any]], read: list, first: dict[str, Any]) -> str:
-    options = {name: opts for _, p, _ in read for name, opts in p["planners"].items()}
     lines = [
         f"Scenario `{first['scenario']}`, budget {float(first['budget']):g}, worlds from seed "
         f"{first['seed0']}; combined from {', '.join(f'`{f}`' for f, _, _ in read)}.",
@@ -88,7 +97,7 @@ def _table(summary: dict[str, dict[str, Any]], read: list, first: dict[str, Any]
         " collisions | errors |",
         "|---|---:|---:|---:|---:|---:|",
     ]
-    for name, s in summary.items():
+    for s in summary.values():
         size = f"{s['worlds']} × {s['trials_per_world']}"
-        lines.append(table_row(planner_label(name, options.get(name)), size, s))
+        lines.append(table_row(planner_label(s["planner"], s["options"]), size, s))
     return "\n".join(lines) + "\n"
