@@ -118,7 +118,7 @@ def test_page_is_self_contained(page_file: Path) -> None:
     html = page_file.read_text(encoding="utf-8")
     assert page_file.stat().st_size > PLOTLY_JS_MIN_BYTES
     assert not re.search(r"<script[^>]+src=", html), "a script is loaded from elsewhere"
-    figure_json = html[html.index("Plotly.newPlot(") :]
+    figure_json = html[html.rindex("Plotly.newPlot(") :]
     assert not re.findall(r"https?:", figure_json)
     assert sorted(p.name for p in page_file.parent.iterdir()) == ["mission.html"]
 
@@ -159,7 +159,7 @@ def test_mission_command_writes_mission_html(tmp_path: Path) -> None:
     args = ["mission", "--planner", "greedy", "--seed", "0", "--budget", "0.5"]
     assert cli_main([*args, "--out", str(out), "--html"]) == 0
     html = (out / "mission.html").read_text(encoding="utf-8")
-    figure = html[html.index("Plotly.newPlot(") :].encode("ascii").decode("unicode_escape")
+    figure = html[html.rindex("Plotly.newPlot(") :].encode("ascii").decode("unicode_escape")
     assert "greedy on random-0" in figure
     summary = json.loads((out / "summary.json").read_text())
     assert f"step {summary['steps']}/{summary['steps']}" in figure
