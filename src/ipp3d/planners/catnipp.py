@@ -31,13 +31,12 @@ from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.mission.reward import high_interest
 from ipp3d.planners.base import Decision, register
+from ipp3d.planners.lookahead import TORCH_SEED_BOUND
 from ipp3d.planners.rl import RLConfig, RLPlanner
 from ipp3d.world.pose import Pose
 
 GLOBAL_POLICY = "global-exploration"
 """Default shipped policy of the CAtNIPP planners (the exploration-only reward)."""
-_TORCH_SEED_BOUND = 2**63 - 1
-"""torch generator seeds are drawn below this bound from the planner's stream."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,7 +138,7 @@ class CatnippTS(CatnippGreedy):
         remaining = [mission.remaining_budget] * n
         paths: list[list[int]] = [[] for _ in range(n)]
         alive = np.ones(n, dtype=np.bool_)
-        gen = torch.Generator().manual_seed(int(self.rng.integers(_TORCH_SEED_BOUND)))
+        gen = torch.Generator().manual_seed(int(self.rng.integers(TORCH_SEED_BOUND)))
         h, c = (t.expand(n, -1).contiguous() for t in state)  # type: ignore[attr-defined]
         mu_th = mission.config.reward.mu_th
         for _ in range(cfg.horizon):
