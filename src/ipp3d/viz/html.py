@@ -209,6 +209,26 @@ class MissionRecord:
         self.steps.append(StepRecord.of(mission))
 
 
+_SLIDER_RELEASE_JS = """
+(function () {
+  // plotly.js marks its slider as dragged on a press and unmarks it on the release. When
+  // the frame the press asked for relayouts the figure in between (every frame sets the
+  // title), the mark is copied into the new layout and the release clears only the old
+  // copy: the slider then ignores every later frame (Play no longer moves it). A release
+  // always ends a drag, so clear the mark on every slider after plotly has seen it.
+  var gd = document.getElementById('{plot_id}');
+  function release() {
+    setTimeout(function () {
+      ((gd._fullLayout || {}).sliders || []).forEach(function (s) { s._dragging = false; });
+    }, 0);
+  }
+  document.addEventListener('mouseup', release, true);
+  document.addEventListener('touchend', release, true);
+})();
+"""
+"""Page script run after the figure is drawn: works around a stuck-slider race in plotly.js."""
+
+
 def write_mission_html(path: Path | str, record: MissionRecord, title: str | None = None) -> int:
     """Write the recorded mission as one self-contained interactive HTML page.
 
@@ -226,6 +246,7 @@ def write_mission_html(path: Path | str, record: MissionRecord, title: str | Non
         div_id=DIV_ID,
         config={"displaylogo": False, "responsive": True, "scrollZoom": True},
         validate=True,
+        post_script=_SLIDER_RELEASE_JS,
     )
     data = html.encode("utf-8")
     atomic_write_bytes(Path(path), data)
