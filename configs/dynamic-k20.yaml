@@ -43,7 +43,8 @@ imitation:                 # warm start (not in the paper): clone greedy before 
   teacher_beta: 1.0        # UCB width of the greedy teacher
 
 episode:                   # how training episodes are drawn
-  layout: grid             # 5x5 training orchard (test worlds use the random layout)
+  layout: grid             # 5x5 training orchard (test worlds use the random layout); any
+                           # world family, or a mix drawn per episode such as grid+random
   budget_low: 7.0          # episode budget ~ uniform [budget_low, budget_high]
   budget_high: 9.0
   max_steps: 256           # truncate after this many actions

@@ -74,3 +74,53 @@ def test_the_training_env_is_the_gym_env_and_reports_the_reward_parts() -> None:
         if terminated:
             break
         assert truncated == (step == episodes.max_steps)  # max_steps truncation
+
+
+def test_a_single_family_draws_its_world_seed_first() -> None:
+    """One family draws no family: a run's episodes are what they were before mixes."""
+    from gymnasium.utils.seeding import np_random
+
+    from ipp3d.seeding import SEED_BOUND, TRAINING_SEED0
+    from ipp3d.world.families import make_scenario
+
+    env = gym_env.DynamicGraphIPPEnv(scenario="grid", budget_range=(1.0, 1.0))
+    env.reset(seed=21)
+    rng, _ = np_random(21)
+    expected = make_scenario("grid", int(rng.integers(TRAINING_SEED0, SEED_BOUND)))
+    assert env.mission is not None
+    assert env.mission.world.scenario == expected
+
+
+def test_a_family_mix_draws_each_episode_family_from_the_reset_seed() -> None:
+    env = gym_env.DynamicGraphIPPEnv(scenario="grid+random+clustered", budget_range=(1.0, 1.0))
+    assert env.families == ("grid", "random", "clustered")
+    names = []
+    for seed in range(12):
+        env.reset(seed=seed)
+        assert env.mission is not None
+        names.append(env.mission.world.scenario.name)
+    families = {name.rsplit("-", 1)[0] for name in names}
+    assert families == {"grid", "random", "clustered"}
+    assert all(int(name.rsplit("-", 1)[1]) >= gym_env.TRAINING_SEED0 for name in names)
+    again = gym_env.DynamicGraphIPPEnv(scenario="grid+random+clustered", budget_range=(1.0, 1.0))
+    again.reset(seed=5)
+    assert again.mission is not None
+    assert again.mission.world.scenario.name == names[5]
+
+
+@pytest.mark.parametrize("layout", ["grid+nowhere", "grid+grid", ""])
+def test_a_bad_training_layout_is_a_config_error(layout: str) -> None:
+    from ipp3d.errors import ConfigError
+    from ipp3d.policy.rollout import EpisodeConfig
+
+    with pytest.raises(ConfigError, match="layout"):
+        EpisodeConfig(layout=layout)
+
+
+def test_a_mix_with_a_repeated_family_is_refused_by_the_env() -> None:
+    from ipp3d.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="twice"):
+        gym_env.DynamicGraphIPPEnv(scenario="random+random")
+    with pytest.raises(ConfigError, match="unknown scenario"):
+        gym_env.DynamicGraphIPPEnv(scenario="random+nowhere")

@@ -25,6 +25,8 @@ from ipp3d.world.scenario import Scenario
 from ipp3d.world.world import World
 
 ENV_ID = "ipp3d/DynamicGraphIPP-v0"
+FAMILY_MIX_SEPARATOR = "+"
+"""Joins the world families of a mixed ``scenario`` ("grid+random")."""
 MAX_BUDGET = 1000.0
 """Upper bound of the budget in the observation space."""
 
@@ -56,7 +58,8 @@ class DynamicGraphIPPEnv(gym.Env):
 
     ## Arguments
     ``scenario`` (a world family of :func:`~ipp3d.world.families.available_families`:
-    "grid" is the training layout, "random" the test layout), ``config``
+    "grid" is the training layout, "random" the test layout; several joined by "+", such
+    as "grid+random", draw each episode's family uniformly from the reset seed), ``config``
     (:class:`MissionConfig`; the family's own config comes from
     :meth:`~MissionConfig.world_config`), ``budget_range`` (low, high), ``world_seed``,
     ``scenario_file``.
@@ -80,7 +83,11 @@ class DynamicGraphIPPEnv(gym.Env):
             raise ConfigError(f"budget_range must satisfy 0 < low <= high, got {budget_range}")
         self.scenario = scenario
         self.config = config or MissionConfig()
-        self._world_config = self.config.world_config(scenario)  # unknown families fail here
+        self.families = scenario_families(scenario)
+        if len(set(self.families)) != len(self.families):
+            raise ConfigError(f"scenario {scenario!r} names a world family twice")
+        # unknown families fail here
+        self._world_configs = {f: self.config.world_config(f) for f in self.families}
         self.budget_range = (float(lo), float(hi))
         self.world_seed = world_seed
         self._fixed_world = World(Scenario.load(scenario_file)) if scenario_file else None
@@ -108,8 +115,11 @@ class DynamicGraphIPPEnv(gym.Env):
     def _world(self) -> World:
         if self._fixed_world is not None:
             return self._fixed_world
+        family = self.families[0]
+        if len(self.families) > 1:  # a single family draws nothing: its episodes stay as they were
+            family = self.families[int(self.np_random.integers(len(self.families)))]
         seed = self.world_seed if self.world_seed is not None else self.draw_world_seed()
-        return World(make_scenario(self.scenario, seed, self._world_config))
+        return World(make_scenario(family, seed, self._world_configs[family]))
 
     def _obs(self) -> dict[str, np.ndarray]:
         m = self.mission
@@ -167,6 +177,11 @@ class DynamicGraphIPPEnv(gym.Env):
         )
         truncated = m.truncated or self._env_steps >= self.config.max_steps
         return self._obs(), float(r.total), m.terminated, truncated and not m.terminated, info
+
+
+def scenario_families(scenario: str) -> tuple[str, ...]:
+    """The world families a ``scenario`` names ("grid+random" -> grid, random)."""
+    return tuple(part.strip() for part in scenario.split(FAMILY_MIX_SEPARATOR))
 
 
 def register_envs() -> None:

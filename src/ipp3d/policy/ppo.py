@@ -42,6 +42,7 @@ from ipp3d.config import Config, require
 from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.io import atomic_write_text, exclusive_folder, write_csv
 from ipp3d.mission.config import MissionConfig
+from ipp3d.mission.gym_env import scenario_families
 from ipp3d.policy.checkpoint import (
     POLICY_FILE,
     TRAINER_FILE,
@@ -155,6 +156,8 @@ class TrainConfig(Config):
         require(self.workers >= 0, "workers must be >= 0")
         require(self.torch_threads >= 1, "torch_threads must be >= 1")
         require(self.checkpoint_every_s > 0, "checkpoint_every_s must be > 0")
+        for family in scenario_families(self.episode.layout):
+            self.mission.world_config(family)  # an orchard a family would ignore fails here
         n_yaws = len(self.mission.graph.yaws)
         require(
             self.policy.tokens != "position" or self.policy.n_yaws == n_yaws,

@@ -23,10 +23,11 @@ import torch
 
 from ipp3d.config import Config, require
 from ipp3d.mission.config import MissionConfig
-from ipp3d.mission.gym_env import DynamicGraphIPPEnv
+from ipp3d.mission.gym_env import DynamicGraphIPPEnv, scenario_families
 from ipp3d.policy.inputs import Observation, observe, policy_input, stack
 from ipp3d.policy.network import AttentionPolicy
 from ipp3d.seeding import EPISODE_STREAM, stream, torch_seed
+from ipp3d.world.families import available_families
 
 EnvObs = dict[str, np.ndarray]
 """An observation of a training env (a Gymnasium ``Dict`` observation)."""
@@ -47,7 +48,9 @@ class EpisodeConfig(Config):
     """How training episodes are drawn (SPEC section 7)."""
 
     layout: str = "grid"
-    """World family of the training worlds: ``grid`` (5x5 array) or ``random``."""
+    """World family of the training worlds (``grid``, the 5x5 array of the paper, or any
+    registered family such as ``random`` or ``clustered``), or several joined by ``+``
+    (``grid+random``): each episode then draws its family uniformly from the reset seed."""
     budget_low: float = 7.0
     """Lower end of the uniform episode budget."""
     budget_high: float = 9.0
@@ -56,7 +59,13 @@ class EpisodeConfig(Config):
     """Episodes are truncated after this many actions."""
 
     def __post_init__(self) -> None:
-        require(self.layout in ("grid", "random"), "layout must be 'grid' or 'random'")
+        families = scenario_families(self.layout)
+        known = available_families()
+        unknown = [f for f in families if f not in known]
+        require(
+            not unknown, f"layout: unknown world family {unknown} (available: {', '.join(known)})"
+        )
+        require(len(set(families)) == len(families), f"layout: {self.layout!r} repeats a family")
         require(0 < self.budget_low <= self.budget_high, "need 0 < budget_low <= budget_high")
         require(self.max_steps >= 1, "max_steps must be >= 1")
 
