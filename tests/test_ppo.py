@@ -158,11 +158,33 @@ def test_mismatched_checkpoint_names_the_mismatch(tmp_path: Path) -> None:
     assert load_policy(tmp_path / POLICY_FILE).config == SMALL_NET
 
 
+@pytest.mark.parametrize(("target_kl", "epochs_run"), [(1e-12, 1), (1e9, 4)])
+def test_target_kl_stops_the_update_after_the_first_epoch_past_it(
+    target_kl: float, epochs_run: int
+) -> None:
+    """Each epoch draws one minibatch order: the generator tells how many epochs ran."""
+    from ipp3d.policy.ppo import make_batch
+
+    config = toy_config(ppo=toy_config().ppo.replace(target_kl=target_kl))
+    trainer = toy_trainer(config)
+    batch = make_batch(trainer.collect(), config.ppo)
+    before = trainer.generator.get_state()
+    stats = trainer.learn(batch)
+    assert stats["approx_kl"] > 1e-12
+    replay = torch.Generator()
+    replay.set_state(before)
+    for _ in range(epochs_run):
+        torch.randperm(batch.size, generator=replay)
+    assert torch.equal(replay.get_state(), trainer.generator.get_state())
+
+
 def test_train_config_is_validated() -> None:
     with pytest.raises(ConfigError, match=r"ppo\.epochs"):
         TrainConfig.from_dict({"ppo": {"epochs": 0}})
     with pytest.raises(ConfigError, match="unknown config key"):
         TrainConfig.from_dict({"ppo": {"epoch": 3}})
+    with pytest.raises(ConfigError, match=r"target_kl"):
+        TrainConfig.from_dict({"ppo": {"target_kl": 0.0}})
     config = TrainConfig.from_yaml(Path(__file__).parents[1] / "configs" / "dynamic-k20.yaml")
     assert config.mission.graph.k == 20
     # SPEC section 7 except the entropy bonus; reward delta raised (both in docs/rl.md)

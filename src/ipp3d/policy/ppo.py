@@ -107,9 +107,13 @@ class PPOConfig(Config):
     """Gradient-norm clip."""
     normalize_advantages: bool = True
     """Standardise advantages per minibatch."""
+    target_kl: float | None = None
+    """Stop an update after the first epoch whose mean approximate KL divergence from the
+    rollout policy exceeds this (None: every update runs all ``epochs``)."""
 
     def __post_init__(self) -> None:
         require(self.clip > 0, "clip must be > 0")
+        require(self.target_kl is None or self.target_kl > 0, "target_kl must be > 0 (or null)")
         require(self.epochs >= 1, "epochs must be >= 1")
         require(self.minibatch >= 1, "minibatch must be >= 1")
         require(self.lr > 0, "lr must be > 0")
@@ -272,11 +276,13 @@ def learn(
     ppo: PPOConfig,
     generator: torch.Generator,
 ) -> dict[str, float]:
-    """``ppo.epochs`` passes of shuffled minibatches over ``batch``; mean statistics."""
+    """``ppo.epochs`` passes of shuffled minibatches over ``batch`` (fewer when an epoch's
+    mean approximate KL exceeds ``ppo.target_kl``); mean statistics."""
     policy.train()
     stats: dict[str, list[float]] = {k: [] for k in LOSS_STATS}
     for _ in range(ppo.epochs):
         perm = torch.randperm(batch.size, generator=generator)
+        epoch_kl: list[float] = []
         for start in range(0, batch.size, ppo.minibatch):
             loss, step_stats = ppo_loss(policy, batch, perm[start : start + ppo.minibatch], ppo)
             optimizer.zero_grad(set_to_none=True)
@@ -285,6 +291,9 @@ def learn(
             optimizer.step()
             for k, v in step_stats.items():
                 stats[k].append(v)
+            epoch_kl.append(step_stats["approx_kl"])
+        if ppo.target_kl is not None and float(np.mean(epoch_kl)) > ppo.target_kl:
+            break
     policy.eval()
     return {k: float(np.mean(v)) for k, v in stats.items()}
 
