@@ -296,6 +296,15 @@ def test_shipped_configs_load():
     assert MissionConfig.from_yaml(root / "configs/mission.yaml")
     assert TrainConfig.from_yaml(root / "configs/dynamic-k20.yaml")
     assert TrainConfig.from_yaml(root / "src/ipp3d/models/dynamic-k20/config.yaml")
+    # every training recipe (ablations, paper setting, beyond the paper) and shipped model
+    training = [
+        *sorted((root / "configs").glob("*/*.yaml")),
+        root / "configs/dynamic-k20-paper.yaml",
+        *sorted((root / "src/ipp3d/models").glob("*/config.yaml")),
+    ]
+    assert len(training) > 10
+    for path in training:
+        assert TrainConfig.from_yaml(path), path
 
 
 # -- waypoint files ---------------------------------------------------------------------
