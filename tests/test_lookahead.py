@@ -84,3 +84,44 @@ def test_lookahead_options_are_validated() -> None:
         make_planner("rl", {"lookahead_samples": 0})
     with pytest.raises(ConfigError, match="lookahead_horizon must be >= 1"):
         make_planner("rl", {"lookahead_horizon": 0})
+
+
+def test_the_simulated_exploration_reward_is_the_missions_own(test_world: World) -> None:
+    """The GP's variance does not depend on what is observed, only where: the simulated r_e
+    of a step that observes only on arrival is the reward the mission then pays."""
+    from ipp3d.planners.lookahead import PolicyLookahead
+
+    config = MissionConfig(budget=3.0, obs_interval=100.0)  # one photo per step: the arrival
+    mission = Mission(test_world, config, seed=0)
+    for _ in range(3):
+        graph = mission.graph
+        node = int(np.flatnonzero(graph.legal & (graph.cost > 0))[0])
+        simulated = PolicyLookahead._reward(
+            mission, graph, mission.graph_mean, mission.graph_var, [], graph.poses[node]
+        )
+        result = mission.step(node)
+        assert simulated == pytest.approx(config.reward.alpha * result.reward.exploration)
+        assert result.reward.exploration > 0
+
+
+def test_return_scores_are_the_first_reward_plus_the_critic(test_world: World) -> None:
+    mission = Mission(test_world, MissionConfig(budget=3.0), seed=0)
+    options = {"lookahead_samples": 4, "lookahead_horizon": 1, "lookahead_score": "return"}
+    planner = _planner(**options)
+    planner.reset(mission, np.random.default_rng(0))
+    node = planner.plan(mission)
+    assert planner.lookahead is not None
+    scores = planner.lookahead.last_scores
+    assert scores.shape == (4,)
+    assert np.all(np.isfinite(scores))
+    reward = planner.lookahead._reward(
+        mission, mission.graph, mission.graph_mean, mission.graph_var, [], mission.graph.poses[node]
+    )
+    # the critic's value of the state after the chosen action is part of its score
+    assert scores.max() != pytest.approx(reward)
+    assert mission.graph.legal[node]
+    config = MissionConfig(budget=1.5)
+    a = run_mission(test_world, make_planner("rl", options), config, seed=3)
+    b = run_mission(test_world, make_planner("rl", options), config, seed=3)
+    assert [r["x"] for r in a.trajectory] == [r["x"] for r in b.trajectory]
+    assert a.mission.collisions == 0

@@ -12,11 +12,19 @@ the information of its observations, ``sum_j rho_j (m_j+ + info_weight)`` (the s
 planners' objective, :func:`~ipp3d.belief.fantasy.information_gain`), and the decision is
 the first action of the best path (or of the best information per unit of budget
 spent, ``per_cost``). With one path it is the policy's most probable action.
+
+With ``score="return"`` a path is scored with the policy's own estimates instead: the
+simulated exploration rewards of its steps, ``alpha * r_e`` (the relative drop of the
+summed variance over the step's high-interest set after a fantasised observation at the
+step's node, as the mission's reward computes it), plus the critic's value of the state
+the path ends in (0 where no action is left). The target term ``delta * r_u`` of a
+simulated step is unknown (it needs the world) and left out; the critic's value carries
+the later ones.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -24,6 +32,7 @@ from ipp3d.belief.fantasy import information_gain
 from ipp3d.graph.dynamic_graph import DynamicGraph
 from ipp3d.graph.features import node_features
 from ipp3d.mission.mission import Mission
+from ipp3d.mission.reward import exploration_term, high_interest
 from ipp3d.world.pose import Pose
 
 TORCH_SEED_BOUND = 2**63 - 1
@@ -36,13 +45,20 @@ class PolicyLookahead:
     """Sample-and-score rollouts of ``policy`` (see the module docstring)."""
 
     def __init__(
-        self, policy: Any, samples: int, horizon: int, info_weight: float, per_cost: bool
+        self,
+        policy: Any,
+        samples: int,
+        horizon: int,
+        info_weight: float,
+        per_cost: bool,
+        score: Literal["information", "return"] = "information",
     ) -> None:
         self.policy = policy
         self.samples = samples
         self.horizon = horizon
         self.info_weight = info_weight
-        self.per_cost = per_cost
+        self.per_cost = per_cost and score == "information"
+        self.score = score
         self.last_scores: np.ndarray = np.zeros(0)
         """Score of each path of the last decision (path 0: the most probable actions)."""
 
@@ -70,15 +86,21 @@ class PolicyLookahead:
         branch = [[graph.poses[a]] for a in first]
         remaining = [max(mission.remaining_budget - float(graph.cost[a]), 0.0) for a in first]
         spent = np.array([float(graph.cost[a]) for a in first])
-        scores = np.array(
-            [
-                self._gain(mission, mission.graph_mean[a : a + 1], mission.graph_var[a : a + 1])
-                for a in first
-            ]
-        )
+        if self.score == "return":
+            here = (graph, mission.graph_mean, mission.graph_var)
+            scores = np.array([self._reward(mission, *here, [], graph.poses[a]) for a in first])
+        else:
+            scores = np.array(
+                [
+                    self._gain(mission, mission.graph_mean[a : a + 1], mission.graph_var[a : a + 1])
+                    for a in first
+                ]
+            )
         alive = np.ones(n, dtype=np.bool_)
         h, c = (t.expand(n, -1).contiguous() for t in state)
-        for _ in range(1, self.horizon):
+        # the critic is read at the state each path ends in: one more simulated graph
+        last = self.horizon if self.score == "return" else self.horizon - 1
+        for t in range(1, last + 1):
             graphs: list[DynamicGraph] = []
             posteriors: list[tuple[np.ndarray, np.ndarray]] = []
             obs = []
@@ -93,6 +115,9 @@ class PolicyLookahead:
                 break
             with torch.no_grad():
                 out = self.policy(policy_input(stack(obs), h, c))
+            if t == self.horizon:  # only the critic: the paths have all their actions
+                scores[alive] += out.value.numpy()[alive]
+                break
             h, c = out.h, out.c
             for p in map(int, np.flatnonzero(alive)):
                 if p == 0:
@@ -100,7 +125,11 @@ class PolicyLookahead:
                 else:
                     a = int(torch.multinomial(out.log_probs[p].exp(), 1, generator=gen))
                 mean, var = posteriors[p]
-                scores[p] += self._gain(mission, mean[a : a + 1], var[a : a + 1])
+                if self.score == "return":
+                    g = graphs[p]
+                    scores[p] += self._reward(mission, g, mean, var, branch[p], g.poses[a])
+                else:
+                    scores[p] += self._gain(mission, mean[a : a + 1], var[a : a + 1])
                 branch[p].append(graphs[p].poses[a])
                 spent[p] += float(graphs[p].cost[a])
                 remaining[p] = max(remaining[p] - float(graphs[p].cost[a]), 0.0)
@@ -112,6 +141,26 @@ class PolicyLookahead:
     def _gain(self, mission: Mission, mean: np.ndarray, var: np.ndarray) -> float:
         gp = mission.gp.config
         return float(information_gain(mean, var, gp.prior_var, gp.noise_var, self.info_weight)[0])
+
+    @staticmethod
+    def _reward(
+        mission: Mission,
+        graph: DynamicGraph,
+        mean: np.ndarray,
+        var: np.ndarray,
+        branch: list[np.ndarray],
+        pose: np.ndarray,
+    ) -> float:
+        """``alpha * r_e`` of observing at ``pose`` after ``branch``: the relative drop of the
+        summed variance over the high-interest set of ``graph`` (posterior ``mean``/``var``)."""
+        rc = mission.config.reward
+        valid = graph.valid
+        in_set = high_interest(mean[valid], var[valid], rc)
+        if not in_set.any():
+            return 0.0
+        actions = graph.poses[valid][in_set]
+        _, after = mission.gp.predict_after(actions, np.asarray([*branch, pose]))
+        return rc.alpha * exploration_term(float(var[valid][in_set].sum()), float(after.sum()))
 
     @staticmethod
     def _simulated_graph(

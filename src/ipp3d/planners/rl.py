@@ -13,7 +13,7 @@ import dataclasses
 import functools
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -100,6 +100,9 @@ class RLConfig(PlannerConfig):
     """Weight of the variance reduction in a path's information score."""
     lookahead_per_cost: bool = True
     """Score paths by information per unit of budget spent (else by total information)."""
+    lookahead_score: Literal["information", "return"] = "information"
+    """What ranks the paths: their views' information, or the policy's own estimates (the
+    simulated exploration rewards plus the critic's value where the path ends)."""
 
     def __post_init__(self) -> None:
         require(self.threads >= 1, "threads must be >= 1")
@@ -144,6 +147,7 @@ class RLPlanner(Planner):
                 cfg.lookahead_horizon,
                 cfg.lookahead_info_weight,
                 cfg.lookahead_per_cost,
+                cfg.lookahead_score,
             )
             if cfg.lookahead_samples > 1
             else None
