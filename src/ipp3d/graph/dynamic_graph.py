@@ -71,6 +71,10 @@ class GraphConfig(Config):
     """Global graph: positions sampled uniformly in the workspace (the start is added)."""
     global_neighbours: int = 20
     """Global graph: each position is linked to this many nearest positions (k-NN)."""
+    view_feature: bool = False
+    """Give every node a tenth feature, the fraction of its view volume still unknown
+    (:mod:`ipp3d.graph.view`; a next-best-view cue, not in the paper). Policies are
+    trained with or without it."""
 
     def __post_init__(self) -> None:
         require(self.kind in GRAPH_KINDS, f"kind must be one of {', '.join(GRAPH_KINDS)}")

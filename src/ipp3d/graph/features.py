@@ -5,7 +5,9 @@ Row ``i`` describes node ``i`` (padding rows are zero)::
     [x, y, z, cos(yaw), sin(yaw), m(a), k(a, a), cost(a) / B, (B_r - cost(a)) / B]
 
 with ``B`` the mission budget and ``B_r`` the budget remaining now, so the last column is
-the budget left after taking the action (the planning state of the paper).
+the budget left after taking the action (the planning state of the paper). With
+``graph.view_feature`` a tenth column follows: the fraction of the node's view volume
+the belief still marks unknown (:mod:`ipp3d.graph.view`, not in the paper).
 """
 
 from __future__ import annotations
@@ -17,6 +19,16 @@ from ipp3d.graph.dynamic_graph import DynamicGraph
 NODE_FEATURES = ("x", "y", "z", "cos_yaw", "sin_yaw", "mean", "var", "cost", "budget_after")
 """Column names of :func:`node_features`."""
 N_NODE_FEATURES = len(NODE_FEATURES)
+"""Columns without the optional view feature (the paper's node features)."""
+VIEW_FEATURE = "unknown_view"
+"""Name of the optional last column (``graph.view_feature``)."""
+
+
+def n_node_features(view_feature: bool) -> int:
+    """Columns of :func:`node_features` with or without the view feature."""
+    return N_NODE_FEATURES + int(view_feature)
+
+
 FEATURE_BOUND = 10.0
 """Features are clipped into ``[-FEATURE_BOUND, FEATURE_BOUND]`` (a finite observation box)."""
 
@@ -28,11 +40,13 @@ def node_features(
     remaining_budget: float,
     budget: float,
     out: np.ndarray | None = None,
+    view: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Fill (or allocate) the ``L x 9`` float32 feature matrix of ``graph``."""
+    """Fill (or allocate) the ``L x F`` float32 feature matrix of ``graph``: ``F`` = 9, or
+    10 when ``view`` (the ``L`` unknown-view fractions of the nodes) is given."""
     n_nodes = graph.poses.shape[0]
     if out is None:
-        out = np.zeros((n_nodes, N_NODE_FEATURES), dtype=np.float32)
+        out = np.zeros((n_nodes, n_node_features(view is not None)), dtype=np.float32)
     n = graph.n_valid
     p = graph.poses[:n]
     out[:n, 0:3] = p[:, :3]
@@ -42,6 +56,8 @@ def node_features(
     out[:n, 6] = var[:n]
     out[:n, 7] = graph.cost[:n] / budget
     out[:n, 8] = (remaining_budget - graph.cost[:n]) / budget
+    if view is not None:
+        out[:n, N_NODE_FEATURES] = view[:n]
     np.clip(out[:n], -FEATURE_BOUND, FEATURE_BOUND, out=out[:n])
     out[n:] = 0.0
     return out

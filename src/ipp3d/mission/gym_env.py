@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ipp3d.errors import ConfigError
-from ipp3d.graph.features import FEATURE_BOUND, N_NODE_FEATURES, node_features
+from ipp3d.graph.features import FEATURE_BOUND, n_node_features, node_features
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.seeding import SEED_BOUND, TRAINING_SEED0
@@ -39,9 +39,9 @@ class DynamicGraphIPPEnv(gym.Env):
     Use ``obs["action_mask"]`` (or :meth:`action_masks`) to pick legal nodes only.
 
     ## Observation Space
-    A ``Dict``: ``nodes`` (``L x 9`` float32 node features, see
-    :mod:`ipp3d.graph.features`), ``action_mask`` (``L`` int8, 1 = legal) and ``budget``
-    (``[remaining / B, B]`` float32).
+    A ``Dict``: ``nodes`` (``L x 9`` float32 node features, ``L x 10`` with
+    ``graph.view_feature``, see :mod:`ipp3d.graph.features`), ``action_mask`` (``L`` int8,
+    1 = legal) and ``budget`` (``[remaining / B, B]`` float32).
 
     ## Rewards
     ``alpha * r_e + delta * r_u`` (SPEC section 4); ``info`` carries the step's parts as
@@ -92,11 +92,12 @@ class DynamicGraphIPPEnv(gym.Env):
         self.world_seed = world_seed
         self._fixed_world = World(Scenario.load(scenario_file)) if scenario_file else None
         n_nodes = self.config.graph.n_nodes
+        n_features = n_node_features(self.config.graph.view_feature)
         self.action_space = spaces.Discrete(n_nodes)
         self.observation_space = spaces.Dict(
             {
                 "nodes": spaces.Box(
-                    -FEATURE_BOUND, FEATURE_BOUND, (n_nodes, N_NODE_FEATURES), np.float32
+                    -FEATURE_BOUND, FEATURE_BOUND, (n_nodes, n_features), np.float32
                 ),
                 "action_mask": spaces.MultiBinary(n_nodes),
                 "budget": spaces.Box(
@@ -124,7 +125,9 @@ class DynamicGraphIPPEnv(gym.Env):
     def _obs(self) -> dict[str, np.ndarray]:
         m = self.mission
         assert m is not None
-        nodes = node_features(m.graph, m.graph_mean, m.graph_var, m.remaining_budget, m.budget)
+        nodes = node_features(
+            m.graph, m.graph_mean, m.graph_var, m.remaining_budget, m.budget, view=m.graph_view
+        )
         return {
             "nodes": nodes,
             "action_mask": m.graph.legal.astype(np.int8),

@@ -21,6 +21,7 @@ from ipp3d.errors import ConfigError, IllegalActionError
 from ipp3d.graph.builders import make_graph_builder
 from ipp3d.graph.costs import BUDGET_EPS, action_cost, turn_costs
 from ipp3d.graph.dynamic_graph import DynamicGraph
+from ipp3d.graph.view import ViewVolume
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.reward import Reward, combine, high_interest, workspace_actions
 from ipp3d.sensing.base import Sensor
@@ -90,6 +91,12 @@ class Mission:
         self.gp = IncrementalGP(config.gp)
         self.sensor: Sensor = sensor if sensor is not None else make_sensor(config.sensor, world)
         self.graph_builder = make_graph_builder(config.graph, res)
+        self.view_volume = (
+            ViewVolume(config.sensor, res, config.graph.yaws) if config.graph.view_feature else None
+        )
+        """Counts the unknown voxels of a node's view (``graph.view_feature``), else None."""
+        self.graph_view: np.ndarray | None = None
+        """Unknown-view fraction of every node of :attr:`graph` (None without the feature)."""
         self._buf = traversal_buffer(res)
         self.expected_targets = world.scenario.expected_targets
         self.discovered = np.zeros(world.n_targets, dtype=np.bool_)
@@ -211,6 +218,16 @@ class Mission:
         self.last_timing = StepTiming(t_sense, t2 - t1, t_graph, t_pred, t3 - t2)
         return StepResult(reward, new_targets, cost, collided, len(shots), self.done)
 
+    def view_of(self, graph: DynamicGraph) -> np.ndarray | None:
+        """The unknown-view fraction of ``graph``'s nodes in the belief now (padding 0), or
+        None when the mission has no view feature (``graph.view_feature``)."""
+        if self.view_volume is None:
+            return None
+        view = np.zeros(graph.poses.shape[0])
+        n = graph.n_valid
+        view[:n] = self.view_volume.unknown_fraction(self.belief.labels, graph.poses[:n])
+        return view
+
     # -- internals -----------------------------------------------------------------------
     def _shot_poses(self, a: np.ndarray, b: np.ndarray, length: float, target: Pose) -> list[Pose]:
         """Where the step observes: every ``obs_interval`` of travel, plus the arrival.
@@ -290,6 +307,7 @@ class Mission:
         var = np.zeros(self.graph.poses.shape[0])
         mean[:n], var[:n] = self.gp.predict(self.graph.poses[:n])
         self.graph_mean, self.graph_var = mean, var
+        self.graph_view = self.view_of(self.graph)
         t2 = time.perf_counter()
         self.last_graph_s = t2 - t0
         return t1 - t0, t2 - t1

@@ -57,6 +57,7 @@ class CatnippGreedy(RLPlanner):
 
     def mission_config(self, config: MissionConfig) -> MissionConfig:
         """``config`` on the global graph (its other graph fields unchanged)."""
+        config = super().mission_config(config)
         if config.graph.kind == "global":
             return config
         return dataclasses.replace(config, graph=dataclasses.replace(config.graph, kind="global"))
@@ -145,7 +146,8 @@ class CatnippTS(CatnippGreedy):
             obs = []
             for p in range(n):
                 var = np.maximum(np.diag(covs[p]), 0.0)
-                feats = node_features(graphs[p], mean, var, remaining[p], mission.budget)
+                view = mission.view_of(graphs[p])
+                feats = node_features(graphs[p], mean, var, remaining[p], mission.budget, view=view)
                 g = graphs[p]
                 obs.append(Observation(feats, g.valid, g.legal & alive[p], g.current, mu_th))
             with torch.no_grad():

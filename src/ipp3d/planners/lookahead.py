@@ -109,7 +109,8 @@ class PolicyLookahead:
                 alive[p] &= bool(g.legal.any())
                 graphs.append(g)
                 posteriors.append((mean, var))
-                feats = node_features(g, mean, var, remaining[p], mission.budget)
+                view = mission.view_of(g)  # the belief does not change along a simulated path
+                feats = node_features(g, mean, var, remaining[p], mission.budget, view=view)
                 obs.append(Observation(feats, g.valid, g.legal, g.current, mu_th))
             if not alive.any():
                 break

@@ -19,6 +19,7 @@ import numpy as np
 
 from ipp3d.config import require
 from ipp3d.errors import CheckpointError, ConfigError
+from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 from ipp3d.planners.lookahead import PolicyLookahead
@@ -69,13 +70,13 @@ def _load(path: str, mtime_ns: int) -> Any:
     of torch's first call is not counted as replanning time of the first step."""
     import torch
 
-    from ipp3d.graph.features import N_NODE_FEATURES
+    from ipp3d.graph.features import n_node_features
     from ipp3d.policy.checkpoint import load_policy
     from ipp3d.policy.inputs import Observation, policy_input
 
     policy = load_policy(Path(path))
     legal = np.ones(_WARMUP_NODES, dtype=np.bool_)
-    nodes = np.zeros((_WARMUP_NODES, N_NODE_FEATURES), dtype=np.float32)
+    nodes = np.zeros((_WARMUP_NODES, n_node_features(policy.config.view_feature)), dtype=np.float32)
     with torch.no_grad():
         policy(policy_input(Observation(nodes, legal, legal, 0, 0.0), *policy.initial_state()))
     return policy
@@ -153,9 +154,26 @@ class RLPlanner(Planner):
             else None
         )
 
+    def mission_config(self, config: MissionConfig) -> MissionConfig:
+        """``config`` with the node features the policy was trained on (``view_feature``)."""
+        view = self.policy.config.view_feature
+        if config.graph.view_feature == view:
+            return config
+        return dataclasses.replace(
+            config, graph=dataclasses.replace(config.graph, view_feature=view)
+        )
+
     def reset(self, mission: Mission, rng: np.random.Generator) -> None:
         super().reset(mission, rng)
         net = self.policy.config
+        if net.view_feature != mission.config.graph.view_feature:
+            have = "with" if mission.config.graph.view_feature else "without"
+            need = "with" if net.view_feature else "without"
+            raise ConfigError(
+                f"{self.path}: the policy was trained {need} the unknown-view node feature; "
+                f"the mission has graph nodes {have} it (set graph.view_feature="
+                f"{str(net.view_feature).lower()})"
+            )
         n_yaws = len(mission.config.graph.yaws)
         if net.tokens == "position" and net.n_yaws != n_yaws:
             raise ConfigError(

@@ -58,7 +58,12 @@ def observe(mission: Mission, nodes: np.ndarray | None = None) -> Observation:
     g = mission.graph
     if nodes is None:
         nodes = node_features(
-            g, mission.graph_mean, mission.graph_var, mission.remaining_budget, mission.budget
+            g,
+            mission.graph_mean,
+            mission.graph_var,
+            mission.remaining_budget,
+            mission.budget,
+            view=mission.graph_view,
         )
     return Observation(
         nodes, g.valid.copy(), g.legal.copy(), current_node(g), mission.config.reward.mu_th

@@ -75,6 +75,14 @@ class PolicyConfig(Config):
     ``position``: one per position carrying its ``n_yaws`` nodes (:class:`PositionPolicy`)."""
     n_yaws: int = 4
     """Yaws per position |D| of the graphs a ``position``-token network takes."""
+    view_feature: bool = False
+    """The network reads the tenth node feature, the unknown-view fraction (its missions
+    need ``graph.view_feature``)."""
+
+    @property
+    def n_input_features(self) -> int:
+        """Width of a node's input to the embedding: base features plus derived ones."""
+        return N_INPUT_FEATURES + int(self.view_feature)
 
     def __post_init__(self) -> None:
         require(self.tokens in TOKEN_KINDS, f"tokens must be one of {', '.join(TOKEN_KINDS)}")
@@ -160,7 +168,7 @@ class AttentionPolicy(nn.Module):
         super().__init__()
         self.config = cfg = config or PolicyConfig()
         d = cfg.embed_dim
-        self.embed = nn.Linear(N_INPUT_FEATURES, d)
+        self.embed = nn.Linear(cfg.n_input_features, d)
         layer = nn.TransformerEncoderLayer(
             d, cfg.n_heads, cfg.ff_dim, dropout=0.0, batch_first=True, norm_first=True
         )
@@ -220,7 +228,7 @@ class PositionPolicy(AttentionPolicy):
         super().__init__(config)
         cfg = self.config
         d, n_yaw = cfg.embed_dim, cfg.n_yaws
-        self.embed = nn.Linear(n_yaw * N_INPUT_FEATURES, d)
+        self.embed = nn.Linear(n_yaw * cfg.n_input_features, d)
         self.plan_embed = nn.Linear(n_yaw + 1, d)
         self.pointer_k = nn.Linear(d, n_yaw * d, bias=False)
 

@@ -162,6 +162,11 @@ class TrainConfig(Config):
         require(self.checkpoint_every_s > 0, "checkpoint_every_s must be > 0")
         for family in scenario_families(self.episode.layout):
             self.mission.world_config(family)  # an orchard a family would ignore fails here
+        require(
+            self.policy.view_feature == self.mission.graph.view_feature,
+            "policy.view_feature and mission.graph.view_feature must agree (the network's "
+            "input width is the graph's node features)",
+        )
         n_yaws = len(self.mission.graph.yaws)
         require(
             self.policy.tokens != "position" or self.policy.n_yaws == n_yaws,

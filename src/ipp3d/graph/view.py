@@ -1,0 +1,104 @@
+"""How much of a candidate's view is still unknown: a next-best-view node feature.
+
+A next-best-view planner ranks views by the unknown space they would reveal. The GP's
+node features say how much a view is expected to find, from where photos were taken;
+they do not say what part of the map is still unexplored. :class:`ViewVolume` counts,
+for each node, the voxels inside the sensor's view volume at the node's pose that the
+belief still marks unknown, as a fraction of the whole volume (voxels outside the
+workspace count as known: nothing can be learnt there).
+
+The view volume ignores occlusion (it is the set a see-through sensor with the same
+shape would cover), so the count is cheap: one pass over a fixed voxel-offset set per
+node, in a compiled kernel. For the ``camera`` model the set holds the voxels whose
+centres lie within ``max_range`` of the robot's voxel centre and inside both fields of
+view (1,068 voxels at resolution 50 with the default camera: a see-through shot from the
+voxel's centre observes all of them, and grazes a few hundred more on the boundary, which
+the volume leaves out); for the ``pyramid`` model
+it is the pyramid itself (:func:`~ipp3d.sensing.pyramid.pyramid_offsets`). A node's yaw
+picks the offsets of the nearest yaw of the graph's yaw set.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ipp3d._jit_cache import jit
+from ipp3d.sensing.camera import SensorConfig
+from ipp3d.sensing.pyramid import pyramid_depth, pyramid_offsets, rotate_offsets
+from ipp3d.world.voxels import UNKNOWN
+
+
+def camera_offsets(sensor: SensorConfig, resolution: int) -> np.ndarray:
+    """``(forward, lateral, vertical)`` voxel offsets inside the camera's view volume at
+    yaw 0 (``n x 3`` int64): within ``max_range`` and both half-angles, ahead of the robot."""
+    reach = math.ceil(sensor.max_range * resolution)
+    ahead = np.arange(1, reach + 1)
+    side = np.arange(-reach, reach + 1)
+    f, lat, v = np.meshgrid(ahead, side, side, indexing="ij")
+    inside = (f**2 + lat**2 + v**2) <= (sensor.max_range * resolution) ** 2
+    inside &= np.abs(lat) <= f * math.tan(math.radians(sensor.fov_h_deg) / 2)
+    inside &= np.abs(v) <= f * math.tan(math.radians(sensor.fov_v_deg) / 2)
+    return np.stack([f[inside], lat[inside], v[inside]], axis=1).astype(np.int64)
+
+
+def view_offsets(sensor: SensorConfig, resolution: int) -> np.ndarray:
+    """The view volume's offsets at yaw 0 for ``sensor``'s model (see the module docstring)."""
+    if sensor.model == "pyramid":
+        return pyramid_offsets(pyramid_depth(sensor.max_range, resolution))
+    return camera_offsets(sensor, resolution)
+
+
+@jit(nogil=True)
+def count_unknown(
+    labels: np.ndarray,
+    positions: np.ndarray,
+    yaw_index: np.ndarray,
+    offsets: np.ndarray,
+    counts: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """``out[a]``: unknown in-grid voxels of the offset set ``yaw_index[a]`` (``offsets[y,
+    :counts[y]]``) around the voxel of ``positions[a]``."""
+    res = labels.shape[0]
+    for a in range(positions.shape[0]):
+        i0 = min(max(int(np.floor(positions[a, 0] * res)), 0), res - 1)
+        j0 = min(max(int(np.floor(positions[a, 1] * res)), 0), res - 1)
+        k0 = min(max(int(np.floor(positions[a, 2] * res)), 0), res - 1)
+        y = yaw_index[a]
+        n = 0
+        for r in range(counts[y]):
+            i = i0 + offsets[y, r, 0]
+            j = j0 + offsets[y, r, 1]
+            k = k0 + offsets[y, r, 2]
+            if 0 <= i < res and 0 <= j < res and 0 <= k < res and labels[i, j, k] == UNKNOWN:
+                n += 1
+        out[a] = n
+
+
+class ViewVolume:
+    """The view volume of ``sensor`` on a grid of ``resolution``, turned to each of ``yaws``."""
+
+    def __init__(self, sensor: SensorConfig, resolution: int, yaws: tuple[float, ...]) -> None:
+        base = view_offsets(sensor, resolution)
+        turned = [rotate_offsets(base, yaw) for yaw in yaws]
+        self.yaws = np.asarray(yaws, dtype=np.float64)
+        self.counts = np.array([t.shape[0] for t in turned], dtype=np.int64)
+        """Voxels of the view volume at each yaw (rotation may merge a few)."""
+        self.offsets = np.zeros((len(yaws), int(self.counts.max()), 3), dtype=np.int64)
+        for y, t in enumerate(turned):
+            self.offsets[y, : t.shape[0]] = t
+
+    def yaw_index(self, yaw: np.ndarray) -> np.ndarray:
+        """Index of the nearest yaw of the set for each of ``yaw``."""
+        diff = np.abs(np.angle(np.exp(1j * (np.asarray(yaw)[:, None] - self.yaws[None, :]))))
+        return np.argmin(diff, axis=1).astype(np.int64)
+
+    def unknown_fraction(self, labels: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Fraction of each pose's (``n x 4``) view volume the belief ``labels`` marks unknown."""
+        poses = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 4)
+        index = self.yaw_index(poses[:, 3])
+        found = np.empty(poses.shape[0], dtype=np.int64)
+        count_unknown(labels, poses[:, :3].copy(), index, self.offsets, self.counts, found)
+        return found / self.counts[index]
