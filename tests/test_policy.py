@@ -93,3 +93,56 @@ def test_config_is_validated() -> None:
         PolicyConfig(embed_dim=30, n_heads=4)
     with pytest.raises(ConfigError, match="tanh_clip"):
         PolicyConfig.from_dict({"tanh_clip": -1.0})
+
+
+def _argmax_task(gen: torch.Generator, batch: int, n_pos: int, n_yaw: int) -> tuple:
+    """Random graphs whose target is the legal node with the largest GP mean."""
+    n = n_pos * n_yaw
+    nodes = torch.rand(batch, n, N_NODE_FEATURES, generator=gen)
+    legal = torch.rand(batch, n, generator=gen) < 0.8
+    legal[:, :n_yaw] = False  # the current position's nodes
+    target = nodes[..., 5].masked_fill(~legal, -1.0).argmax(-1)
+    x = PolicyInput(
+        nodes,
+        torch.ones(batch, n, dtype=torch.bool),
+        legal,
+        torch.zeros(batch, dtype=torch.long),
+        torch.full((batch,), 0.4),
+        torch.zeros(batch, 32),
+        torch.zeros(batch, 32),
+    )
+    return x, target
+
+
+def test_a_positions_yaws_with_equal_features_get_equal_scores() -> None:
+    """The pointer keys of a position's yaws differ only through the nodes' own features."""
+    from ipp3d.policy.network import build_policy
+
+    torch.manual_seed(0)
+    net = build_policy(PolicyConfig(embed_dim=32, n_heads=2, ff_dim=64, tokens="position"))
+    x, _ = _argmax_task(torch.Generator().manual_seed(0), 2, 6, 4)
+    nodes = x.nodes.reshape(2, 6, 4, -1)[:, :, :1].expand(2, 6, 4, N_NODE_FEATURES)
+    legal = torch.ones_like(x.legal)
+    out = net(x._replace(nodes=nodes.reshape(2, 24, -1).contiguous(), legal=legal))
+    per_yaw = out.log_probs.reshape(2, 6, 4)
+    torch.testing.assert_close(per_yaw, per_yaw[..., :1].expand_as(per_yaw))
+
+
+@pytest.mark.parametrize("tokens", ["node", "position"])
+def test_both_token_kinds_learn_to_point_at_the_best_node(tokens: str) -> None:
+    from ipp3d.policy.network import build_policy
+
+    torch.manual_seed(0)
+    net = build_policy(PolicyConfig(embed_dim=32, n_heads=2, ff_dim=64, tokens=tokens))
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(150):
+        x, target = _argmax_task(gen, 32, 11, 4)
+        loss = -net(x).log_probs.gather(1, target[:, None]).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    x, target = _argmax_task(gen, 256, 11, 4)
+    with torch.no_grad():
+        accuracy = float((net(x).log_probs.argmax(-1) == target).float().mean())
+    assert accuracy > 0.5, accuracy  # chance: 1 in ~35 legal nodes

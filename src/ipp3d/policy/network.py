@@ -23,10 +23,10 @@ value unchanged.
 ``PolicyConfig.tokens = "position"`` selects :class:`PositionPolicy`, the same network
 with one token per position instead of one per node: a token carries the derived
 features of its ``|D|`` yaw nodes, and the pointer scores every yaw of a position with
-its own key. The encoder then attends over ``L / |D|`` tokens, which makes the global
-graph's 804 nodes (201 positions) affordable to train on a CPU. Permuting positions
-permutes its logits in blocks of ``|D|``. :func:`build_policy` builds either from a
-config.
+a key from the position's encoding and that node's own features. The encoder then
+attends over ``L / |D|`` tokens, which makes the global graph's 804 nodes (201
+positions) affordable to train on a CPU. Permuting positions permutes its logits in
+blocks of ``|D|``. :func:`build_policy` builds either from a config.
 """
 
 from __future__ import annotations
@@ -220,8 +220,12 @@ class PositionPolicy(AttentionPolicy):
     Node ``i`` of the input is position ``i // |D|`` with yaw ``i % |D|`` (the layout of
     every graph kind). A token is the concatenation of its ``|D|`` nodes' input features;
     the planning state is the ``|D|`` budgets after its nodes and ``mu_th``; the LSTM
-    reads the current position's token; the pointer key of yaw ``y`` of a position is
-    ``W_y e_p``. A position is padding when none of its nodes is valid.
+    reads the current position's token; the pointer key of yaw ``y`` of position ``p`` is
+    ``W_k (e_p + U f_py)``: the position's encoding plus a projection of that node's own
+    input features ``f_py``, through the key matrix all nodes share. (Separate key
+    matrices per yaw, ``W_y e_p``, gave the yaws of a position unrelated random scores at
+    initialisation, and the greedy warm start could not clone greedy through them.) A
+    position is padding when none of its nodes is valid.
     """
 
     def __init__(self, config: PolicyConfig | None = None) -> None:
@@ -230,7 +234,7 @@ class PositionPolicy(AttentionPolicy):
         d, n_yaw = cfg.embed_dim, cfg.n_yaws
         self.embed = nn.Linear(n_yaw * cfg.n_input_features, d)
         self.plan_embed = nn.Linear(n_yaw + 1, d)
-        self.pointer_k = nn.Linear(d, n_yaw * d, bias=False)
+        self.node_key = nn.Linear(cfg.n_input_features, d)
 
     def forward(self, x: PolicyInput) -> PolicyOutput:
         """Log-probabilities over the nodes and the value of ``B`` graphs."""
@@ -257,7 +261,8 @@ class PositionPolicy(AttentionPolicy):
         att, _ = self.decoder(q, emb, emb, key_padding_mask=pad, need_weights=False)
         dec = self.decoder_norm(att + q)
         qp = self.pointer_q(dec).squeeze(1)
-        kp = self.pointer_k(emb).reshape(n_batch, n_pos, n_yaw, cfg.embed_dim)
+        nodes = emb[:, :, None, :] + self.node_key(feats).reshape(n_batch, n_pos, n_yaw, -1)
+        kp = self.pointer_k(nodes)
         scores = torch.einsum("bd,bpyd->bpy", qp, kp).reshape(n_batch, n_nodes)
         logits = cfg.tanh_clip * torch.tanh(scores / math.sqrt(cfg.embed_dim))
         logits = logits.masked_fill(~pointer_mask(x.legal, x.valid), float("-inf"))
