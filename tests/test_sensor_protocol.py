@@ -152,6 +152,35 @@ def test_straight_flight_without_arrival_shot_takes_only_path_shots():
     assert mission.fly_to(Pose(*b, 0.0)).n_observations == 3
 
 
+@pytest.mark.parametrize("arrival_shot", [False, True])
+def test_takes_photo_predicts_whether_a_leg_observes(arrival_shot: bool) -> None:
+    """Turns, short legs and long ones, with the travel carried over between legs."""
+    rng = np.random.default_rng(5)
+    mission = Mission(_world(), MissionConfig().replace(arrival_shot=arrival_shot))
+    for _ in range(40):
+        here = mission.pose
+        step = rng.choice([0.0, 0.03, 0.08, 0.25]) * rng.choice([-1.0, 1.0], 3)
+        target = np.clip(np.asarray(here.position) + step, 0.05, 0.95)
+        pose = Pose(*target, float(rng.choice([0.0, math.pi / 2, math.pi])))
+        if pose.yaw == here.yaw and not step.any():
+            continue
+        predicted = bool(mission.takes_photo(np.array([list(pose)]))[0])
+        assert predicted == (mission.fly_to(pose).n_observations > 0)
+
+
+def test_greedy_does_not_spend_the_paper_schedule_turning_in_place() -> None:
+    from ipp3d.evaluation.runner import run_mission
+    from ipp3d.planners import make_planner
+    from ipp3d.world import random_orchard
+
+    config = MissionConfig.from_yaml(ROOT / "configs/paper-setting.yaml").replace(budget=3.0)
+    result = run_mission(World(random_orchard(1000)), make_planner("greedy"), config, seed=0)
+    path = result.mission.path
+    turns = sum((a.x, a.y, a.z) == (b.x, b.y, b.z) for a, b in zip(path, path[1:], strict=False))
+    assert turns < len(path) // 2
+    assert result.mission.discovered_pct > 10.0
+
+
 def test_paper_setting_config_loads():
     config = MissionConfig.from_yaml(ROOT / "configs/paper-setting.yaml")
     assert config.sensor.model == "pyramid"

@@ -218,6 +218,20 @@ class Mission:
         self.last_timing = StepTiming(t_sense, t2 - t1, t_graph, t_pred, t3 - t2)
         return StepResult(reward, new_targets, cost, collided, len(shots), self.done)
 
+    def takes_photo(self, poses: np.ndarray) -> np.ndarray:
+        """Whether flying to each of ``poses`` (``n x 4``) from here takes at least one photo.
+
+        With ``arrival_shot`` every action does (a turn included). Without it (the paper's
+        schedule) photos fall every ``obs_interval`` of travel, continuing the earlier
+        legs: a turn in place, or a leg too short to reach the next photo point, takes none.
+        """
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4)
+        if self.config.arrival_shot:
+            return np.ones(poses.shape[0], dtype=np.bool_)
+        length = np.linalg.norm(poses[:, :3] - self.pose.position, axis=1)
+        travelled = self._residual + length
+        return (length > 0) & (np.floor(travelled / self.config.obs_interval + _SHOT_EPS) >= 1)
+
     def view_of(self, graph: DynamicGraph) -> np.ndarray | None:
         """The unknown-view fraction of ``graph``'s nodes in the belief now (padding 0), or
         None when the mission has no view feature (``graph.view_feature``)."""

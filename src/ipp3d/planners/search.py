@@ -78,9 +78,13 @@ def run_anytime(iterate: Callable[[], bool], deadline: Deadline, max_iterations:
 
 def ucb_per_cost(mission: Mission, ucb_beta: float, min_cost: float) -> np.ndarray:
     """GP-UCB ``m + ucb_beta * sqrt(k)`` per unit cost (floored at ``min_cost``) of every
-    graph node, ``-inf`` for illegal nodes: the ``greedy`` score."""
+    graph node, ``-inf`` for illegal nodes: the ``greedy`` score. A node whose action takes
+    no photo (:meth:`~ipp3d.mission.Mission.takes_photo`: a turn in place under the
+    paper's schedule) is worth 0: valuing it by the view at the node would have a greedy
+    planner turn on the spot until its budget is gone."""
     g = mission.graph
     ucb = mission.graph_mean + ucb_beta * np.sqrt(mission.graph_var)
+    ucb = np.where(mission.takes_photo(g.poses), ucb, 0.0)
     return per_cost(ucb, g.cost, g.legal, min_cost)
 
 
@@ -92,6 +96,7 @@ def information_per_cost(mission: Mission, info_weight: float) -> np.ndarray:
     gain = information_gain(
         mission.graph_mean, mission.graph_var, gp.prior_var, gp.noise_var, info_weight
     )
+    gain = np.where(mission.takes_photo(g.poses), gain, 0.0)  # as in ucb_per_cost
     return per_cost(gain, g.cost, g.legal, MIN_COST)
 
 
