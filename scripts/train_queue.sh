@@ -5,13 +5,13 @@
 #
 # Runs use T torch threads (default 1) and checkpoint every S seconds (default 600: on a
 # shared core that is a policy snapshot every few updates, a few dozen per run).
-# NAME is a config under configs/, configs/ablation/ or configs/beyond/ (without .yaml);
-# its run folder is runs/NAME. A run with a checkpoint is resumed with its own
-# config.yaml, a finished run (its checkpoint at the config's total_steps) is skipped, so
-# the same command continues a queue after an interruption. SIGTERM/SIGINT stop the
-# current run with a checkpoint and end the queue. A run that another process is training
-# (its folder lock) is skipped, so two queues on two cores may share names. The selection
-# (`ipp3d validate`) is left to the caller.
+# NAME is a config under configs/ablation/, configs/beyond/ or configs/ (looked up in that
+# order: dynamic-k20 is the 150k ablation run); its run folder is runs/NAME. A run with a
+# checkpoint is resumed with its own config.yaml, a finished run (its checkpoint at the
+# config's total_steps) is skipped, so the same command continues a queue after an
+# interruption. SIGTERM/SIGINT stop the current run with a checkpoint and end the queue.
+# A run that another process is training (its folder lock) is skipped, so two queues on
+# two cores may share names. The selection (`ipp3d validate`) is left to the caller.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 workers=1
@@ -26,7 +26,8 @@ stop=0
 trap 'stop=1' TERM INT
 for name in "$@"; do
   config=""
-  for c in "configs/$name.yaml" "configs/ablation/$name.yaml" "configs/beyond/$name.yaml"; do
+  # the ablations first: dynamic-k20 is the 150k ablation run, not the shipped recipe
+  for c in "configs/ablation/$name.yaml" "configs/beyond/$name.yaml" "configs/$name.yaml"; do
     [ -f "$c" ] && config=$c && break
   done
   [ -n "$config" ] || { echo "no config for $name under configs/, configs/ablation/ or configs/beyond/" >&2; exit 2; }

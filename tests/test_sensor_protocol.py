@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import typing
 from pathlib import Path
@@ -176,7 +177,7 @@ def test_greedy_does_not_spend_the_paper_schedule_turning_in_place() -> None:
     config = MissionConfig.from_yaml(ROOT / "configs/paper-setting.yaml").replace(budget=3.0)
     result = run_mission(World(random_orchard(1000)), make_planner("greedy"), config, seed=0)
     path = result.mission.path
-    turns = sum((a.x, a.y, a.z) == (b.x, b.y, b.z) for a, b in zip(path, path[1:], strict=False))
+    turns = sum((a.x, a.y, a.z) == (b.x, b.y, b.z) for a, b in itertools.pairwise(path))
     assert turns < len(path) // 2
     assert result.mission.discovered_pct > 10.0
 
