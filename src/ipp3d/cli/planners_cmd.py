@@ -57,6 +57,8 @@ def _md_cell(text: str) -> str:
 
 
 def _type_name(tp: object) -> str:
+    if typing.get_origin(tp) is typing.Literal:  # the allowed values, e.g. "information" | "return"
+        return " | ".join(f'"{v}"' if isinstance(v, str) else str(v) for v in typing.get_args(tp))
     name = getattr(tp, "__name__", None)
     return name if name and not typing.get_args(tp) else str(tp).replace("typing.", "")
 
