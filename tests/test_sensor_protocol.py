@@ -182,6 +182,21 @@ def test_greedy_does_not_spend_the_paper_schedule_turning_in_place() -> None:
     assert result.mission.discovered_pct > 10.0
 
 
+def test_rig_tree_grows_no_turns_under_the_paper_schedule() -> None:
+    from ipp3d.evaluation.runner import run_mission
+    from ipp3d.planners import make_planner
+    from ipp3d.world import random_orchard
+
+    config = MissionConfig.from_yaml(ROOT / "configs/paper-setting.yaml").replace(budget=1.5)
+    # a node cap, not the clock, ends each search: the same decisions on any machine
+    planner = make_planner("rig-tree", {"step_time": 60.0, "max_nodes": 80})
+    result = run_mission(World(random_orchard(1000)), planner, config, seed=0)
+    path = result.mission.path
+    turns = sum((a.x, a.y, a.z) == (b.x, b.y, b.z) for a, b in itertools.pairwise(path))
+    assert turns == 0
+    assert result.mission.collisions == 0
+
+
 def test_paper_setting_config_loads():
     config = MissionConfig.from_yaml(ROOT / "configs/paper-setting.yaml")
     assert config.sensor.model == "pyramid"

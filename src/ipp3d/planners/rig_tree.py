@@ -8,7 +8,8 @@ current pose through **known-free** space:
    box of half-width ``sample_radius`` around the robot, ``yaw`` from the graph's yaw set
    (with probability ``turn_probability`` the sample is instead an in-place turn at a
    random open node: in a continuous space a pure rotation has measure zero, but it is
-   the cheapest new view the robot has);
+   the cheapest new view the robot has; under the paper's schedule, ``arrival_shot:
+   false``, a turn takes no photo and the tree grows none);
 2. steer the nearest open node towards it by at most ``step_length``;
 3. from **every** open node within ``near_radius`` (RIG's near-neighbour "rewiring": the
    information of a branch depends on its whole path, so instead of re-parenting a node
@@ -129,6 +130,8 @@ class RIGTreePlanner(SearchPlanner):
         self._yaws = np.asarray(gcfg.yaws, dtype=np.float64)
         self._yaw_cost, self._margin = gcfg.yaw_cost, gcfg.margin_voxels
         self._labels = mission.belief.labels
+        # under the paper's schedule a turn in place takes no photo: the tree holds none
+        self._turns = mission.config.arrival_shot
         self._budget = affordable_budget(cfg.horizon_budget, mission.remaining_budget)
         self._min_edge = min(gcfg.yaw_cost, cfg.step_length) if gcfg.yaw_cost > 0 else _MIN_MOVE
         self._gp = FantasyGP(mission.gp, mission.pose, cfg.max_nodes, cfg.max_depth)
@@ -155,7 +158,7 @@ class RIGTreePlanner(SearchPlanner):
         pos = gp.pose[:, :3]
         open_ids = np.flatnonzero(~self._closed[:n])
         yaw_i = int(rng.integers(yaws.shape[0]))
-        if rng.random() < cfg.turn_probability:
+        if self._turns and rng.random() < cfg.turn_probability:
             # an in-place turn at a random open node
             feasible = pos[open_ids[rng.integers(open_ids.shape[0])]].copy()
         else:
@@ -178,7 +181,7 @@ class RIGTreePlanner(SearchPlanner):
         x_new[in_place] = starts[in_place]
         dist[in_place] = 0.0
         cost = self._cost[near] + dist + self._yaw_cost * turns
-        keep = (turns | ~in_place) & (cost <= self._budget)
+        keep = ((turns & self._turns) | ~in_place) & (cost <= self._budget)
         ok = np.ones(near.shape[0], dtype=np.bool_)
         clear_segments(self._labels, starts, x_new, keep & ~in_place, self._margin, self.buf, ok)
         keep &= ok
