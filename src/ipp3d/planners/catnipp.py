@@ -142,11 +142,12 @@ class CatnippTS(CatnippGreedy):
         gen = torch.Generator().manual_seed(int(self.rng.integers(TORCH_SEED_BOUND)))
         h, c = (t.expand(n, -1).contiguous() for t in state)  # type: ignore[attr-defined]
         mu_th = mission.config.reward.mu_th
+        # every simulated graph is the same roadmap and the belief does not change: one view
+        view = mission.graph_view
         for _ in range(cfg.horizon):
             obs = []
             for p in range(n):
                 var = np.maximum(np.diag(covs[p]), 0.0)
-                view = mission.view_of(graphs[p])
                 feats = node_features(graphs[p], mean, var, remaining[p], mission.budget, view=view)
                 g = graphs[p]
                 obs.append(Observation(feats, g.valid, g.legal & alive[p], g.current, mu_th))
