@@ -239,6 +239,22 @@ def test_cmaes_fantasy_discounts_repeated_waypoints(small_world: World) -> None:
     assert twice < 2 * single
 
 
+def test_cmaes_turns_gain_nothing_under_the_paper_schedule(small_world: World) -> None:
+    """A hop that takes no photo adds no utility; with the arrival shot every hop does."""
+    a = np.array([0.3, 0.3, 0.3, 0.0])
+    for arrival_shot in (True, False):
+        mission = Mission(
+            small_world, MissionConfig(budget=BUDGET, arrival_shot=arrival_shot), seed=0
+        )
+        planner = make_planner("cmaes", FIXED_SEARCH)
+        assert isinstance(planner, CmaesPlanner)
+        fantasy = FantasyGP(mission.gp, mission.pose, capacity=2, max_depth=1)
+        turn = np.array([[0.0]])
+        photos = mission.photos_along(turn)
+        utility = planner.sequence_utility(fantasy, a[None, None, :], photos)[0]
+        assert (utility > 0) == arrival_shot
+
+
 # -- oracle --------------------------------------------------------------------------------
 
 

@@ -204,3 +204,39 @@ def test_finds_at_least_as_many_targets_as_random(name: str, test_world: World) 
         return float(np.mean(found))
 
     assert mean_found(name, FIXED_ITERATIONS) >= mean_found("random", {})
+
+
+def test_mcts_stops_once_its_tree_holds_every_simulation(test_world: World) -> None:
+    """Near the end of the budget the tree is finite: the search ends there, not at the clock.
+
+    The clock never moves, so only the early stop (or the iteration guard) ends it.
+    """
+    mission = Mission(test_world, MissionConfig(budget=0.12), seed=1)
+    guard = 5000
+    planner = make_planner("mcts", {"step_time": 60.0, "max_iterations": guard})
+    assert isinstance(planner, MCTSPlanner)
+    planner.clock = FakeClock()
+    planner.reset(mission, np.random.default_rng(0))
+    decision = planner.plan(mission)
+    assert 0 < planner.last_iterations < guard
+    assert mission.graph.legal[decision]
+
+
+def test_mcts_searches_no_turns_under_the_paper_schedule(test_world: World) -> None:
+    """A turn in place takes no photo there: mcts turns only when no move is affordable."""
+    mission = Mission(test_world, MissionConfig(budget=SMALL_BUDGET, arrival_shot=False), seed=1)
+    planner = make_planner("mcts", FIXED_ITERATIONS)
+    planner.reset(mission, np.random.default_rng(1))
+    moves = 0
+    while not planner.finished(mission):
+        g = mission.graph
+        moving = np.linalg.norm(g.poses[:, :3] - mission.pose.position, axis=1) > 0
+        decision = planner.plan(mission)
+        assert isinstance(decision, int | np.integer)
+        if moving[decision]:
+            moves += 1
+        else:
+            assert not (g.legal & moving).any()
+        mission.step(decision)
+    assert moves > 1
+    assert mission.collisions == 0

@@ -169,6 +169,26 @@ def test_takes_photo_predicts_whether_a_leg_observes(arrival_shot: bool) -> None
         assert predicted == (mission.fly_to(pose).n_observations > 0)
 
 
+@pytest.mark.parametrize("arrival_shot", [False, True])
+def test_photos_along_predicts_each_leg_of_a_chain(arrival_shot: bool) -> None:
+    """Predicted from the start, leg by leg, with the travel carried over between legs."""
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        mission = Mission(_world(), MissionConfig().replace(arrival_shot=arrival_shot))
+        mission.fly_to(Pose(0.1, 0.1, 0.3 + 0.13, 0.0))  # a residual to carry
+        poses, lengths, here = [], [], np.asarray(mission.pose.position)
+        for leg in range(8):
+            step = rng.choice([0.0, 0.05, 0.11]) * rng.choice([-1.0, 1.0], 3)
+            target = np.clip(here + step, 0.05, 0.95)
+            yaw = (leg + 1) * math.pi / 2  # every leg changes yaw: never a no-op
+            poses.append(Pose(*target, yaw % (2 * math.pi)))
+            lengths.append(float(np.linalg.norm(target - here)))
+            here = target
+        predicted = mission.photos_along(np.array([lengths]))[0]
+        observed = [mission.fly_to(p).n_observations > 0 for p in poses]
+        assert predicted.tolist() == observed
+
+
 def test_greedy_does_not_spend_the_paper_schedule_turning_in_place() -> None:
     from ipp3d.evaluation.runner import run_mission
     from ipp3d.planners import make_planner

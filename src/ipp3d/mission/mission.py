@@ -226,11 +226,23 @@ class Mission:
         legs: a turn in place, or a leg too short to reach the next photo point, takes none.
         """
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4)
-        if self.config.arrival_shot:
-            return np.ones(poses.shape[0], dtype=np.bool_)
         length = np.linalg.norm(poses[:, :3] - self.pose.position, axis=1)
-        travelled = self._residual + length
-        return (length > 0) & (np.floor(travelled / self.config.obs_interval + _SHOT_EPS) >= 1)
+        return self.photos_along(length[:, None])[:, 0]
+
+    def photos_along(self, lengths: np.ndarray) -> np.ndarray:
+        """Whether each leg of chains of legs flown from here takes at least one photo.
+
+        ``lengths`` is ``P x H``: chain ``p`` flies legs of ``lengths[p, 0]``, then
+        ``lengths[p, 1]`` and so on (0 is a turn in place). The schedule is
+        :meth:`takes_photo`'s, with the travel carried over from leg to leg.
+        """
+        lengths = np.asarray(lengths, dtype=np.float64)
+        if self.config.arrival_shot:
+            return np.ones(lengths.shape, dtype=np.bool_)
+        travelled = self._residual + np.cumsum(lengths, axis=-1)
+        shots = np.floor(travelled / self.config.obs_interval + _SHOT_EPS)
+        before = np.concatenate([np.zeros_like(shots[..., :1]), shots[..., :-1]], axis=-1)
+        return (lengths > 0) & (shots > before)
 
     def view_of(self, graph: DynamicGraph) -> np.ndarray | None:
         """The unknown-view fraction of ``graph``'s nodes in the belief now (padding 0), or

@@ -15,7 +15,10 @@ Objective (maximised): the GP-UCB utility gathered at the waypoints per unit cos
 
 where ``v_j`` is the posterior variance at ``a_j`` after fantasised observations at
 ``a_1 .. a_{j-1}`` (:meth:`~ipp3d.belief.fantasy.FantasyGP.along_sequences`), so a later
-waypoint next to an earlier one is not counted twice. A sequence is infeasible when a
+waypoint next to an earlier one is not counted twice. Under the paper's schedule
+(``arrival_shot: false``) the sum runs over the hops that take a photo
+(:meth:`~ipp3d.mission.Mission.photos_along`): a turn in place, or a leg short of the
+next photo point, gathers nothing. A sequence is infeasible when a
 waypoint leaves the unit cube, a hop neither moves nor turns, a segment fails the
 dynamic graph's reachability test in the belief map (:mod:`ipp3d.graph.reachability`),
 or its cost exceeds the remaining budget. Infeasible sequences score
@@ -232,14 +235,24 @@ class CmaesPlanner(SearchPlanner):
         )
         over = seq.total_cost > mission.remaining_budget - BUDGET_EPS
         violations = outside.sum(axis=1) + blocked.sum(axis=1) + seq.stays.sum(axis=1) + over
-        utility = self.sequence_utility(self._fantasy, seq.actions)
+        # under the paper's schedule a hop that takes no photo (a turn in place, a leg
+        # short of the next photo point) gains nothing
+        utility = self.sequence_utility(
+            self._fantasy, seq.actions, mission.photos_along(seq.length)
+        )
         score = utility / np.maximum(seq.total_cost, cfg.min_cost)
         return np.where(violations > 0, cfg.infeasible_penalty + violations, -score)
 
-    def sequence_utility(self, fantasy: FantasyGP, actions: np.ndarray) -> np.ndarray:
-        """Sum over each sequence of UCB with sequentially fantasised variance (``P``)."""
+    def sequence_utility(
+        self, fantasy: FantasyGP, actions: np.ndarray, photos: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Sum over each sequence of UCB with sequentially fantasised variance (``P``),
+        over the hops that take a photo (``photos``, ``P x H``; None: every hop)."""
         mean, var = fantasy.along_sequences(actions)
-        return (mean + self.config.ucb_beta * np.sqrt(var)).sum(axis=1)
+        ucb = mean + self.config.ucb_beta * np.sqrt(var)
+        if photos is not None:
+            ucb = np.where(photos, ucb, 0.0)
+        return ucb.sum(axis=1)
 
     # -- helpers -------------------------------------------------------------------------
     def _horizon_for(self, mission: Mission) -> int:

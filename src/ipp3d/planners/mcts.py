@@ -7,9 +7,11 @@ Every decision runs UCT (Kocsis & Szepesvári, ECML 2006) from the current pose:
   candidate set of ``sim_positions`` positions sampled around it as the dynamic graph
   samples (:class:`~ipp3d.graph.sampling.AnnulusSampler`: uniform by volume in the
   annulus, known-free, straight-line reachable with the safety margin), in every yaw,
-  plus turning in place, against the current belief map (which does not change in
-  simulation). Moves only end where the margin neighbourhood is already known
-  (``known_clearance``), at the root too whenever such a move is legal.
+  plus turning in place (not under the paper's schedule, ``arrival_shot: false``, where a
+  turn takes no photo: there no turn is a search action, at the root either), against the
+  current belief map (which does not change in simulation). Moves only end where the
+  margin neighbourhood is already known (``known_clearance``), at the root too whenever
+  such a move is legal.
 - **Simulated observations**: taking an action fuses an observation at the GP's predicted
   mean (:class:`~ipp3d.belief.fantasy.FantasyGP`), which leaves the mean unchanged and
   shrinks the variance around the simulated path; the step's reward is the expected new
@@ -29,7 +31,8 @@ Receding horizon: the most visited root action is executed (a node index of
 ``mission.graph``) and the search restarts at the next step. Compute budget: an
 iteration is one simulation, run by the search planners' anytime loop
 (:mod:`ipp3d.planners.search`: the first always runs, the clock is read before every
-later one).
+later one). The search ends early once the tree holds every simulation it can make (each
+path ends in a leaf: nothing affordable, or ``max_depth``), as near the end of the budget.
 """
 
 from __future__ import annotations
@@ -104,6 +107,7 @@ class _Node:
 
     __slots__ = (
         "children",
+        "complete",
         "cost",
         "depth",
         "gain",
@@ -130,6 +134,10 @@ class _Node:
         self.order = np.empty(0, dtype=np.int64)
         """Actions by decreasing gain per cost (the widening order)."""
         self.children: dict[int, _Node] = {}
+        self.complete = False
+        """Whether every simulation through this node is already in the tree: it is a
+        leaf (no affordable action, or at ``max_depth``), or all of its actions are
+        expanded and complete. Simulations below it add nothing new."""
 
 
 @register
@@ -160,7 +168,13 @@ class MCTSPlanner(SearchPlanner):
         )
         self._qmin, self._qmax = math.inf, -math.inf
         self._root = _Node(0, 0.0, 0)
+        self._turns = mission.config.arrival_shot
         legal = np.flatnonzero(g.legal)
+        if not self._turns:
+            # the paper's schedule: a turn in place takes no photo, so it is no action of
+            # the search (once only turns are affordable the tree is empty and the
+            # decision falls back at once)
+            legal = legal[np.linalg.norm(g.poses[legal, :3] - mission.pose.position, axis=1) > 0]
         if cfg.known_clearance:
             # moves must stop in a known neighbourhood; turning in place is always safe
             move = np.linalg.norm(g.poses[legal, :3] - mission.pose.position, axis=1) > 0
@@ -172,8 +186,11 @@ class MCTSPlanner(SearchPlanner):
         self._set_actions(self._root, g.poses[legal], g.cost[legal], gain)
 
     def iterate(self) -> bool:
-        """One UCT simulation; False when the tree cannot hold another one."""
+        """One UCT simulation; False when the tree cannot hold another one or already
+        holds every simulation (the root is complete: a further one would add nothing)."""
         if self._gp.size >= self.config.max_nodes - self.config.rollout_depth - 1:
+            return False
+        if self._root.complete or self._root.order.shape[0] == 0:
             return False
         self._simulate(self._root)
         return True
@@ -217,13 +234,19 @@ class MCTSPlanner(SearchPlanner):
                 rewards.append(float(node.gain[a]))
                 tail = self._rollout(child)
                 break
-            a = self._select(node, allowed)
+            open_ = [a for a in allowed if not node.children[int(a)].complete]
+            if not open_:
+                break  # everything below is searched (the node is completed below)
+            a = self._select(node, np.asarray(open_))
             node = node.children[a]
             path.append(node)
             rewards.append(float(path[-2].gain[a]))
         # back up: each node gets the return from its own edge on
         ret = tail
-        for i in range(len(path) - 1, 0, -1):
+        for i in range(len(path) - 1, -1, -1):
+            self._update_complete(path[i])
+            if i == 0:
+                break
             ret += rewards[i - 1]
             n = path[i]
             n.visits += 1
@@ -232,6 +255,17 @@ class MCTSPlanner(SearchPlanner):
             self._qmin = min(self._qmin, q)
             self._qmax = max(self._qmax, q)
         root.visits += 1
+
+    def _update_complete(self, node: _Node) -> None:
+        """Mark ``node`` complete once it is a leaf or all its actions are (see ``_Node``)."""
+        if node.complete:
+            return
+        if node.depth >= self.config.max_depth or (
+            node.poses is not None and node.order.shape[0] == 0
+        ):
+            node.complete = True
+        elif node.poses is not None and len(node.children) == node.order.shape[0]:
+            node.complete = all(c.complete for c in node.children.values())
 
     def _widened(self, node: _Node) -> int:
         """Number of actions progressive widening lets ``node`` consider."""
@@ -273,9 +307,10 @@ class MCTSPlanner(SearchPlanner):
         pose = self._gp.pose[node.gid]
         sampled = self._sample(pose[:3], self.config.sim_positions)
         n_yaw = self._yaws.shape[0]
-        poses = np.empty((1 + sampled.shape[0], n_yaw, 4))
-        poses[0, :, :3] = pose[:3]
-        poses[1:, :, :3] = sampled[:, None, :]
+        turns = 1 if self._turns else 0  # no turns in place when they take no photo
+        poses = np.empty((turns + sampled.shape[0], n_yaw, 4))
+        poses[:turns, :, :3] = pose[:3]
+        poses[turns:, :, :3] = sampled[:, None, :]
         poses[:, :, 3] = self._yaws
         poses = poses.reshape(-1, 4)
         cost = action_costs(pose, poses, self._mission.config.graph.yaw_cost)
