@@ -92,3 +92,55 @@ def test_bad_folders_are_clear_errors(
     (broken / "missions.csv").write_text((folders["a"] / "missions.csv").read_text())
     assert main(["report", str(broken), "--out", str(tmp_path / "out")]) == 2
     assert "corrupt protocol file" in capsys.readouterr().err
+
+
+def test_paired_comparison_matches_a_direct_computation(
+    folders: dict[str, Path], tmp_path: Path
+) -> None:
+    combine([folders["a"], folders["b"]], tmp_path / "out", baseline="random")
+    [paired] = json.loads((tmp_path / "out" / "paired.json").read_text())
+    assert paired["planner"] == "greedy"
+    assert paired["baseline"] == "random"
+    rows = {}
+    for name in ("a", "b"):
+        for line in (folders[name] / "missions.csv").read_text().splitlines()[1:]:
+            f = line.split(",")
+            rows.setdefault((f[0], int(f[1])), []).append(float(f[3]))
+    diffs = [
+        sum(rows[("greedy", w)]) / len(rows[("greedy", w)])
+        - sum(rows[("random", w)]) / len(rows[("random", w)])
+        for w in sorted({w for _, w in rows})
+    ]
+    assert paired["worlds"] == 2
+    assert paired["mean"] == pytest.approx(sum(diffs) / 2, abs=1e-4)
+    assert paired["sem"] == pytest.approx(abs(diffs[0] - diffs[1]) / 2, abs=1e-4)
+    assert paired["better"] + paired["equal"] + paired["worse"] == 2
+    assert "| greedy | 2 |" in (tmp_path / "out" / "paired.md").read_text()
+
+
+def test_unknown_baseline_is_refused(folders: dict[str, Path], tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"baseline 'oracle' is not a row.*'random'"):
+        combine([folders["a"], folders["b"]], tmp_path / "out", baseline="oracle")
+    assert not (tmp_path / "out").exists()
+
+
+def test_paired_comparison_needs_common_worlds() -> None:
+    from ipp3d.evaluation.paired import paired_difference
+
+    rows = [
+        {"planner": "a", "world_seed": "1", "discovered_pct": "10", "error": ""},
+        {"planner": "b", "world_seed": "2", "discovered_pct": "20", "error": ""},
+    ]
+    with pytest.raises(ConfigError, match="share no world"):
+        paired_difference(rows, "a", "b")
+
+
+def test_report_cli_prints_the_paired_table(
+    folders: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cli"
+    assert main(["report", str(folders["a"]), str(folders["b"]), "--out", str(out),
+                 "--baseline", "random"]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "Paired against `random`" in printed
+    assert (out / "paired.md").exists()

@@ -16,6 +16,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         required=True,
         help="folder for the combined report (not one of the input folders)",
     )
+    p.add_argument(
+        "--baseline",
+        metavar="ROW",
+        help="also compare every other row with this one, paired over the worlds both "
+        "ran (paired.md, paired.json); ROW is a label of the table, e.g. greedy or "
+        "'rl (model=dynamic-k10)'",
+    )
     p.set_defaults(run=run)
 
 
@@ -23,7 +30,12 @@ def run(args: argparse.Namespace) -> int:
     """Check, merge, write."""
     from ipp3d.evaluation.combine import combine
 
-    combine(args.folders, args.out)
+    combine(args.folders, args.out, args.baseline)
     print((args.out / "table.md").read_text(), end="")
-    print(f"results in {args.out}/ (summary.json, table.md, curves.csv, curves.png)")
+    files = "summary.json, table.md, curves.csv, curves.png"
+    if args.baseline is not None:
+        print()
+        print((args.out / "paired.md").read_text(), end="")
+        files += ", paired.md, paired.json"
+    print(f"results in {args.out}/ ({files})")
     return 0

@@ -17,6 +17,7 @@ from typing import Any
 
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.folder import SHARED_FIELDS, curve_grid, read_folder
+from ipp3d.evaluation.paired import paired_difference, paired_table
 from ipp3d.evaluation.report import (
     CURVE_COLUMNS,
     curves,
@@ -34,8 +35,11 @@ from ipp3d.io import (
 )
 
 
-def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
-    """Merge ``folders`` into one report under ``out``; returns the summary."""
+def combine(
+    folders: list[Path], out: Path, baseline: str | None = None
+) -> dict[str, dict[str, Any]]:
+    """Merge ``folders`` into one report under ``out``; returns the summary. With
+    ``baseline`` (a row label) the paired comparison against it is written too."""
     if not folders:
         raise ConfigError("give at least one benchmark folder")
     out = Path(out)
@@ -69,6 +73,11 @@ def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
             settings[key] = (name, options)
             rows += [{**r, "planner": key} for r in folder_rows if r["planner"] == name]
     planners = tuple(owner)
+    if baseline is not None and baseline not in owner:
+        raise ConfigError(
+            f"baseline {baseline!r} is not a row of the report; the rows are "
+            + ", ".join(repr(k) for k in planners)
+        )
     summary = summarise(rows, planners)
     for name, s in summary.items():
         s["trials_per_world"] = s["missions"] // s["worlds"] if s["worlds"] else 0
@@ -78,8 +87,16 @@ def combine(folders: list[Path], out: Path) -> dict[str, dict[str, Any]]:
     summary = {n: summary[n] for n in order}
     budget = float(first["budget"])
     grid = curve_grid(budget)
+    paired = (
+        [paired_difference(rows, name, baseline) for name in order if name != baseline]
+        if baseline is not None
+        else []
+    )
     prepare_out_dir(out)
     with writing_output(out):
+        if baseline is not None:
+            write_json(out / "paired.json", [d.to_dict() for d in paired])
+            atomic_write_text(out / "paired.md", paired_table(paired))
         write_json(out / "summary.json", summary)
         atomic_write_text(out / "table.md", _table(summary, read, first))
         curve_rows = curves(rows, tuple(order), grid)
