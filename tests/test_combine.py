@@ -144,3 +144,17 @@ def test_report_cli_prints_the_paired_table(
     printed = capsys.readouterr().out
     assert "Paired against `random`" in printed
     assert (out / "paired.md").exists()
+
+
+def test_baseline_may_be_given_as_the_table_shows_it(
+    folders: dict[str, Path], tmp_path: Path
+) -> None:
+    wide = Protocol(
+        ("greedy",), "random", worlds=2, trials=1, budget=BUDGET,
+        planner_options={"greedy": {"ucb_beta": 3.0}},
+    )  # fmt: skip
+    run_benchmark(wide, tmp_path / "wide", workers=1, progress=False)
+    combine([folders["a"], tmp_path / "wide"], tmp_path / "out", baseline="greedy (ucb_beta=3.0)")
+    [paired] = json.loads((tmp_path / "out" / "paired.json").read_text())
+    assert paired["planner"] == "random"
+    assert paired["baseline"] == "greedy (ucb_beta=3.0)"

@@ -11,6 +11,7 @@ trials per planner, best first), ``curves.csv`` and ``curves.png``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -73,11 +74,9 @@ def combine(
             settings[key] = (name, options)
             rows += [{**r, "planner": key} for r in folder_rows if r["planner"] == name]
     planners = tuple(owner)
-    if baseline is not None and baseline not in owner:
-        raise ConfigError(
-            f"baseline {baseline!r} is not a row of the report; the rows are "
-            + ", ".join(repr(k) for k in planners)
-        )
+    shown = {k: planner_label(*settings[k]) for k in planners}
+    if baseline is not None:
+        baseline = _resolve_row(baseline, shown)
     summary = summarise(rows, planners)
     for name, s in summary.items():
         s["trials_per_world"] = s["missions"] // s["worlds"] if s["worlds"] else 0
@@ -87,11 +86,13 @@ def combine(
     summary = {n: summary[n] for n in order}
     budget = float(first["budget"])
     grid = curve_grid(budget)
-    paired = (
-        [paired_difference(rows, name, baseline) for name in order if name != baseline]
-        if baseline is not None
-        else []
-    )
+    paired = [
+        dataclasses.replace(
+            paired_difference(rows, name, baseline), planner=shown[name], baseline=shown[baseline]
+        )
+        for name in order
+        if baseline is not None and name != baseline
+    ]
     prepare_out_dir(out)
     with writing_output(out):
         if baseline is not None:
@@ -103,6 +104,19 @@ def combine(
         write_csv(out / "curves.csv", CURVE_COLUMNS, curve_rows)
         plot_curves(curve_rows, out / "curves.png", f"{first['scenario']}: budget {budget:g}")
     return summary
+
+
+def _resolve_row(row: str, shown: dict[str, str]) -> str:
+    """The report key of ``row``: a planner name or a label as the table shows it."""
+    if row in shown:
+        return row
+    for key, label in shown.items():
+        if label == row:
+            return key
+    raise ConfigError(
+        f"baseline {row!r} is not a row of the report; the rows are "
+        + ", ".join(repr(v) for v in shown.values())
+    )
 
 
 def _table(summary: dict[str, dict[str, Any]], read: list, first: dict[str, Any]) -> str:
