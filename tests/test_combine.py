@@ -29,6 +29,15 @@ def folders(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {name: root / name for name in runs}
 
 
+def _wide_greedy(out: Path) -> None:
+    """A greedy benchmark with a non-default option, on folder ``b``'s worlds."""
+    wide = Protocol(
+        ("greedy",), "random", worlds=2, trials=1, budget=BUDGET,
+        planner_options={"greedy": {"ucb_beta": 3.0}},
+    )  # fmt: skip
+    run_benchmark(wide, out, workers=1, progress=False)
+
+
 def test_combined_report_has_every_planner(folders: dict[str, Path], tmp_path: Path) -> None:
     summary = combine([folders["a"], folders["b"]], tmp_path / "out")
     assert set(summary) == {"random", "greedy"}
@@ -65,11 +74,7 @@ def test_a_planner_in_two_folders_is_refused(folders: dict[str, Path], tmp_path:
 def test_one_planner_with_other_options_is_one_row_per_setting(
     folders: dict[str, Path], tmp_path: Path
 ) -> None:
-    wide = Protocol(
-        ("greedy",), "random", worlds=2, trials=1, budget=BUDGET,
-        planner_options={"greedy": {"ucb_beta": 3.0}},
-    )  # fmt: skip
-    run_benchmark(wide, tmp_path / "wide", workers=1, progress=False)
+    _wide_greedy(tmp_path / "wide")
     summary = combine([folders["b"], tmp_path / "wide"], tmp_path / "out")
     assert set(summary) == {"greedy", "greedy (ucb_beta=3.0)"}
     assert summary["greedy (ucb_beta=3.0)"]["options"] == {"ucb_beta": 3.0}
@@ -149,11 +154,7 @@ def test_report_cli_prints_the_paired_table(
 def test_baseline_may_be_given_as_the_table_shows_it(
     folders: dict[str, Path], tmp_path: Path
 ) -> None:
-    wide = Protocol(
-        ("greedy",), "random", worlds=2, trials=1, budget=BUDGET,
-        planner_options={"greedy": {"ucb_beta": 3.0}},
-    )  # fmt: skip
-    run_benchmark(wide, tmp_path / "wide", workers=1, progress=False)
+    _wide_greedy(tmp_path / "wide")
     combine([folders["a"], tmp_path / "wide"], tmp_path / "out", baseline="greedy (ucb_beta=3.0)")
     [paired] = json.loads((tmp_path / "out" / "paired.json").read_text())
     assert paired["planner"] == "random"
