@@ -8,4 +8,6 @@ bash scripts/setup.sh
 .venv/bin/mypy src/ipp3d
 # small matrices: multi-threaded BLAS only adds latency (see src/ipp3d/cli/main.py)
 export OPENBLAS_NUM_THREADS=1
-exec .venv/bin/python -m pytest -q "$@"
+# the tests run in TEST_WORKERS processes (pytest-xdist; default 2, one per core of the
+# reference machine; 0 runs them in this process)
+exec .venv/bin/python -m pytest -q -n "${TEST_WORKERS:-2}" "$@"
