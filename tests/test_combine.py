@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -159,3 +160,32 @@ def test_baseline_may_be_given_as_the_table_shows_it(
     [paired] = json.loads((tmp_path / "out" / "paired.json").read_text())
     assert paired["planner"] == "random"
     assert paired["baseline"] == "greedy (ucb_beta=3.0)"
+
+
+def test_folders_on_other_graphs_are_one_row_per_graph(
+    folders: dict[str, Path], tmp_path: Path
+) -> None:
+    """The graph is the planner's action space: folders differing only there combine."""
+    from ipp3d.mission import MissionConfig
+
+    config = MissionConfig()
+    small_k = config.replace(graph=dataclasses.replace(config.graph, k=5))
+    other = Protocol(("greedy",), "random", worlds=2, trials=1, budget=BUDGET, config=small_k)
+    run_benchmark(other, tmp_path / "k5", workers=1, progress=False)
+    summary = combine(
+        [folders["b"], tmp_path / "k5"],
+        tmp_path / "out",
+        baseline=f"greedy [graph.k={config.graph.k}]",
+    )
+    assert set(summary) == {f"greedy [graph.k={config.graph.k}]", "greedy [graph.k=5]"}
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "| greedy [graph.k=5] | 2 × 1 |" in table
+    [paired] = json.loads((tmp_path / "out" / "paired.json").read_text())
+    assert paired["planner"] == "greedy [graph.k=5]"
+    assert paired["worlds"] == 2
+    # anything else of the mission config still has to match
+    noisy = config.replace(budget=BUDGET, arrival_shot=False)
+    shot = Protocol(("greedy",), "random", worlds=2, trials=1, budget=BUDGET, config=noisy)
+    run_benchmark(shot, tmp_path / "shot", workers=1, progress=False)
+    with pytest.raises(ConfigError, match=r"config differ"):
+        combine([folders["b"], tmp_path / "shot"], tmp_path / "out2")

@@ -4,7 +4,10 @@ Planners are often benchmarked separately (a slow search planner with fewer tria
 planner added months later). :func:`combine` checks that the folders measured the same
 thing (scenario, budget, first world seed, mission config), keeps a planner run in
 several folders with different options as one row per setting (labelled with its
-options, e.g. ``rl (model=dynamic-k10)``), refuses one run twice with the same options,
+options, e.g. ``rl (model=dynamic-k10)``). The mission config's ``graph`` may differ: it
+is the planner's action space (K candidates, the CAtNIPP global roadmap), not the
+missions measured, and each row then carries the graph fields that differ (``rl
+(model=dynamic-k30) [graph.k=30]``). It refuses one run twice with the same options,
 and writes a single ``summary.json``, ``table.md`` (with worlds ×
 trials per planner, best first), ``curves.csv`` and ``curves.png``.
 """
@@ -35,6 +38,9 @@ from ipp3d.io import (
     writing_output,
 )
 
+GRAPH_KEY = "graph"
+"""The mission-config section that may differ between combined folders (see ``_world_side``)."""
+
 
 def combine(
     folders: list[Path], out: Path, baseline: str | None = None
@@ -52,29 +58,33 @@ def combine(
             )
     read = [(Path(f), *read_folder(f)) for f in folders]
     first_dir, first, _ = read[0]
+    graph_tags = _graph_tags([protocol for _, protocol, _ in read])
     owner: dict[str, Path] = {}
+    shown: dict[str, str] = {}
     settings: dict[str, tuple[str, dict[str, Any]]] = {}
     rows: list[dict[str, str]] = []
     names = [n for _, p, _ in read for n in p["planners"]]
-    for folder, protocol, folder_rows in read:
-        diff = [k for k in SHARED_FIELDS if protocol[k] != first[k]]
+    for (folder, protocol, folder_rows), tag in zip(read, graph_tags, strict=True):
+        diff = [k for k in SHARED_FIELDS if _world_side(protocol, k) != _world_side(first, k)]
         if diff:
             raise ConfigError(
                 f"{folder} and {first_dir} measured different protocols "
                 f"({', '.join(diff)} differ); only matching folders can be combined"
             )
         for name, options in protocol["planners"].items():
-            # a planner run in several folders with other options is one row per setting
+            # a planner run in several folders with other options (or on another graph)
+            # is one row per setting
             key = planner_label(name, options) if names.count(name) > 1 else name
+            key += tag
             if key in owner:
                 raise ConfigError(
                     f"planner {name!r} is in both {owner[key]} and {folder} with the same options"
                 )
             owner[key] = folder
             settings[key] = (name, options)
+            shown[key] = planner_label(name, options) + tag
             rows += [{**r, "planner": key} for r in folder_rows if r["planner"] == name]
     planners = tuple(owner)
-    shown = {k: planner_label(*settings[k]) for k in planners}
     if baseline is not None:
         baseline = _resolve_row(baseline, shown)
     summary = summarise(rows, planners)
@@ -82,6 +92,7 @@ def combine(
         s["trials_per_world"] = s["missions"] // s["worlds"] if s["worlds"] else 0
         s["folder"] = str(owner[name])
         s["planner"], s["options"] = settings[name]
+        s["label"] = shown[name]
     order = sorted(planners, key=lambda n: -(summary[n]["discovered_pct_mean"] or -math.inf))
     summary = {n: summary[n] for n in order}
     budget = float(first["budget"])
@@ -104,6 +115,24 @@ def combine(
         write_csv(out / "curves.csv", CURVE_COLUMNS, curve_rows)
         plot_curves(curve_rows, out / "curves.png", f"{first['scenario']}: budget {budget:g}")
     return summary
+
+
+def _world_side(protocol: dict[str, Any], field: str) -> Any:
+    """A shared protocol field with the mission config's ``graph`` left out: the graph is
+    the planner's action space, not part of the worlds and missions being measured."""
+    if field != "config":
+        return protocol[field]
+    return {k: v for k, v in protocol["config"].items() if k != GRAPH_KEY}
+
+
+def _graph_tags(protocols: list[dict[str, Any]]) -> list[str]:
+    """Per folder, the graph settings that differ between the folders (`` [k=30]``), or
+    an empty string when every folder planned on the same graph."""
+    graphs = [p["config"].get(GRAPH_KEY, {}) for p in protocols]
+    fields = sorted({f for g in graphs for f in g if len({repr(h.get(f)) for h in graphs}) > 1})
+    if not fields:
+        return [""] * len(protocols)
+    return [" [" + ", ".join(f"{GRAPH_KEY}.{f}={g.get(f)}" for f in fields) + "]" for g in graphs]
 
 
 def _resolve_row(row: str, shown: dict[str, str]) -> str:
@@ -130,5 +159,5 @@ def _table(summary: dict[str, dict[str, Any]], read: list, first: dict[str, Any]
     ]
     for s in summary.values():
         size = f"{s['worlds']} × {s['trials_per_world']}"
-        lines.append(table_row(planner_label(s["planner"], s["options"]), size, s))
+        lines.append(table_row(s["label"], size, s))
     return "\n".join(lines) + "\n"
