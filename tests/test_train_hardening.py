@@ -366,3 +366,45 @@ def test_a_second_training_in_the_same_folder_is_refused(tmp_path: Path) -> None
     assert not (run / "checkpoint").exists()
     train(tiny_mission_config(), run)  # released: the folder trains again
     assert (run / "checkpoint").is_dir()
+
+
+# -- fine-tuning from existing weights (init_from) ------------------------------------------
+def test_init_from_fine_tunes_a_run_without_the_warm_start(tmp_path: Path) -> None:
+    first = tmp_path / "first"
+    assert main(["train", "--out", str(first), "--total-steps", "1", *TINY]) == 0
+    start, _, _ = read_policy_file(first / "checkpoint" / POLICY_FILE)
+    tuned = tmp_path / "tuned"
+    assert main(["train", "--out", str(tuned), "--total-steps", "1", *TINY,
+                 "--set", "imitation.episodes=5", "--set", f"init_from={first}"]) == 0  # fmt: skip
+    assert not (tuned / "imitation.csv").exists()  # no warm start
+    # the first snapshot is the given weights, the last one was trained from them
+    snapshots = sorted((tuned / "snapshots").iterdir())
+    initial, _, _ = read_policy_file(snapshots[0])
+    assert all(torch.equal(initial[k], start[k]) for k in start)
+    final, _, _ = read_policy_file(tuned / "checkpoint" / POLICY_FILE)
+    assert any(not torch.equal(final[k], start[k]) for k in start)
+    assert TrainConfig.from_yaml(tuned / "config.yaml").init_from == str(first)
+
+
+def test_init_from_a_shipped_model_resolves_by_name() -> None:
+    from ipp3d.planners.rl import shipped_policy_path
+    from ipp3d.policy.ppo import init_path
+
+    assert init_path("dynamic-k20") == shipped_policy_path("dynamic-k20")
+
+
+def test_init_from_bad_weights_fails_before_anything_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    # the shipped policy is a 128-wide network, TINY configures a 16-wide one
+    assert main(["train", "--out", str(out), *TINY, "--set", "init_from=dynamic-k20"]) == 2
+    assert "init_from does not match the configured network: embed_dim=128" in (
+        capsys.readouterr().err
+    )
+    assert main(["train", "--out", str(out), *TINY, "--set", "init_from=no-such-model"]) == 2
+    err = capsys.readouterr().err
+    assert "init_from 'no-such-model': no such file or folder, and not a shipped model" in err
+    assert not out.exists()
+    with pytest.raises(ConfigError, match="init_from must be"):
+        TrainConfig(init_from=" ")

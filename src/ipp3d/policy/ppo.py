@@ -52,6 +52,7 @@ from ipp3d.policy.checkpoint import (
     load_trainer_state,
     policy_bytes,
     read_policy_file,
+    read_policy_metadata,
     save_policy,
     trainer_state_bytes,
     write_checkpoint,
@@ -147,6 +148,12 @@ class TrainConfig(Config):
     keep_snapshots: bool = True
     """Also keep the policy of every checkpoint as ``<out>/snapshots/update-NNNNN.safetensors``
     (1.9 MB each) for model selection on validation worlds."""
+    init_from: str | None = None
+    """Start from these policy weights instead of a fresh network and the warm start: a
+    shipped model's name (``ipp3d/models/NAME``, e.g. ``dynamic-k20``), a
+    ``policy.safetensors`` file or a training run's folder. Fine-tunes on this config's
+    episodes; ``policy`` must describe the same network (CheckpointError otherwise) and the
+    warm start (``imitation``) is skipped."""
     ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
     policy: PolicyConfig = dataclasses.field(default_factory=PolicyConfig)
     imitation: ImitationConfig = dataclasses.field(default_factory=ImitationConfig)
@@ -160,6 +167,10 @@ class TrainConfig(Config):
         require(self.workers >= 0, "workers must be >= 0")
         require(self.torch_threads >= 1, "torch_threads must be >= 1")
         require(self.checkpoint_every_s > 0, "checkpoint_every_s must be > 0")
+        require(
+            self.init_from is None or self.init_from.strip() != "",
+            "init_from must be a model name, a policy file or a run folder (or null)",
+        )
         for family in scenario_families(self.episode.layout):
             self.mission.world_config(family)  # an orchard a family would ignore fails here
         require(
@@ -441,6 +452,14 @@ class Trainer:
             },
         )
 
+    def initialise_from(self, path: Path) -> None:
+        """Load the policy weights of ``path`` (a ``policy.safetensors``) into the network,
+        for fine-tuning; CheckpointError when they are for another network."""
+        check_init_network(path, self.config.policy)
+        tensors, _, _ = read_policy_file(path)
+        check_weights(self.policy, tensors, str(path))
+        self.policy.load_state_dict(tensors)
+
     def resume(self, folder: Path) -> None:
         """Restore everything :meth:`save` wrote (from ``folder``, or its ``.old`` copy if
         a save was cut short); CheckpointError on any mismatch."""
@@ -540,6 +559,32 @@ def check_resume_config(saved: TrainConfig, requested: TrainConfig, where: Path)
     )
 
 
+def init_path(init_from: str) -> Path:
+    """The weights file of ``TrainConfig.init_from``: a shipped model's, else the file or
+    run folder it names; CheckpointError when there is none."""
+    from ipp3d.planners.rl import resolve_checkpoint, shipped_models
+
+    if init_from in shipped_models():
+        return resolve_checkpoint(None, init_from)
+    path = resolve_checkpoint(init_from)
+    if not path.is_file():
+        raise CheckpointError(
+            f"init_from {init_from!r}: no such file or folder, and not a shipped model "
+            f"({', '.join(shipped_models())})"
+        )
+    return path
+
+
+def check_init_network(path: Path, policy: PolicyConfig) -> None:
+    """CheckpointError unless the ``init_from`` weights at ``path`` are for ``policy``."""
+    saved, _ = read_policy_metadata(path)
+    if saved != policy:
+        raise CheckpointError(
+            f"{path}: init_from {config_mismatch(saved, policy)}; set policy to the "
+            "file's network to fine-tune it"
+        )
+
+
 def _checkpoint(trainer: Trainer, out: Path) -> None:
     """Checkpoint, snapshot and training curve of ``trainer`` into run folder ``out``."""
     trainer.save(out / CHECKPOINT_DIR)
@@ -574,13 +619,17 @@ def train(
     """
     out = Path(out)
     ckpt = out / CHECKPOINT_DIR
-    if not resume and config.imitation.episodes > 0 and teacher is None:
+    warm_start = config.imitation.episodes > 0 and config.init_from is None
+    if not resume and warm_start and teacher is None:
         raise ConfigError(
             f"imitation.episodes = {config.imitation.episodes} needs a teacher: pass "
             "teacher=, e.g. ipp3d.cli.train_cmd.greedy_teacher"
         )
     if resume and (saved := read_run_config(out)) is not None:
         check_resume_config(saved, config, out / CONFIG_FILE)
+    if not resume and config.init_from is not None:
+        # a missing file or another network fails before anything is written
+        check_init_network(init_path(config.init_from), config.policy)
     out.mkdir(parents=True, exist_ok=True)
     busy = f"another training is running in {out}; wait for it or use another --out"
     with exclusive_folder(out, busy):
@@ -609,6 +658,9 @@ def _run(
     config = trainer.config
     if resume:
         trainer.resume(ckpt)
+    elif config.init_from is not None:
+        trainer.initialise_from(init_path(config.init_from))
+        _checkpoint(trainer, out)
     elif config.imitation.episodes > 0:
         assert teacher is not None  # checked by train()
         history = trainer.warm_start(teacher)
