@@ -290,7 +290,7 @@ def test_hostile_override_values(override, needle):
 def test_shipped_configs_load():
     from pathlib import Path
 
-    from ipp3d.policy.ppo import TrainConfig
+    from ipp3d.policy.ppo import TrainConfig, check_init_network, init_path
 
     root = Path(__file__).resolve().parents[1]
     assert MissionConfig.from_yaml(root / "configs/mission.yaml")
@@ -304,7 +304,9 @@ def test_shipped_configs_load():
     ]
     assert len(training) > 10
     for path in training:
-        assert TrainConfig.from_yaml(path), path
+        config = TrainConfig.from_yaml(path)
+        if config.init_from is not None:  # a fine-tuning recipe: its weights fit its network
+            check_init_network(init_path(config.init_from), config.policy)
 
 
 # -- waypoint files ---------------------------------------------------------------------
