@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fake_clock import FakeClock
 from ipp3d.belief import FantasyGP
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import Mission, MissionConfig
@@ -35,22 +36,6 @@ generations 2 and 3 start at 0.5 and 0.75 (time left), a fourth would start at 1
 FAKE_GENERATIONS = 3
 ORACLE_ROUNDS_BUDGET = 3.0
 """A budget whose tour improves in its first round (so rounds can be cut short)."""
-
-
-class FakeClock:
-    """A clock that only moves when told to, or by ``tick`` seconds per read."""
-
-    def __init__(self, tick: float = 0.0) -> None:
-        self.now = 0.0
-        self.tick = tick
-
-    def __call__(self) -> float:
-        t = self.now
-        self.now += self.tick
-        return t
-
-    def advance(self, seconds: float) -> None:
-        self.now += seconds
 
 
 def _time_objective(planner: CmaesPlanner, seconds: float) -> FakeClock:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from fake_clock import FakeClock
 from ipp3d.errors import ConfigError
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.graph.costs import action_cost
@@ -45,22 +46,6 @@ SKILL_SEEDS = range(4)
 @pytest.fixture(params=SEARCH_PLANNERS)
 def name(request: pytest.FixtureRequest) -> str:
     return request.param
-
-
-class FakeClock:
-    """A clock that only moves when told to, or by ``tick`` seconds per read."""
-
-    def __init__(self, tick: float = 0.0) -> None:
-        self.now = 0.0
-        self.tick = tick
-
-    def __call__(self) -> float:
-        t = self.now
-        self.now += self.tick
-        return t
-
-    def advance(self, seconds: float) -> None:
-        self.now += seconds
 
 
 def _time_iterations(planner: SearchPlanner, seconds: float) -> FakeClock:

@@ -8,18 +8,9 @@ from pathlib import Path
 import pytest
 
 from ipp3d.cli.main import main
+from training_configs import TINY_TRAIN_ARGS
 
-TINY = [
-    "--workers", "0",
-    "--set", "episodes_per_update=1",
-    "--set", "ppo.epochs=1",
-    "--set", "policy.embed_dim=16",
-    "--set", "policy.n_heads=2",
-    "--set", "policy.ff_dim=32",
-    "--set", "episode.budget_low=0.4",
-    "--set", "episode.budget_high=0.4",
-    "--set", "mission.graph.k=4",
-]  # fmt: skip
+TINY = TINY_TRAIN_ARGS
 
 
 def rows(path: Path) -> list[dict[str, str]]:

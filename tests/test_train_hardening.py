@@ -42,22 +42,11 @@ from ipp3d.policy.ppo import (
 )
 from ipp3d.policy.toy import ToyConfig
 from ipp3d.policy.workers import InProcessBackend
-from training_configs import SMALL_NET, tiny_mission_config
+from training_configs import SMALL_NET, TINY_TRAIN_ARGS, tiny_mission_config
 
 REPO = Path(__file__).resolve().parents[1]
 TOY = ToyConfig()
-TINY = [
-    "--workers", "0",
-    "--set", "episodes_per_update=1",
-    "--set", "ppo.epochs=1",
-    "--set", "policy.embed_dim=16",
-    "--set", "policy.n_heads=2",
-    "--set", "policy.ff_dim=32",
-    "--set", "episode.budget_low=0.4",
-    "--set", "episode.budget_high=0.4",
-    "--set", "mission.graph.k=4",
-    "--set", "tensorboard=false",
-]  # fmt: skip
+TINY = [*TINY_TRAIN_ARGS, "--set", "tensorboard=false"]
 STARTUP_TIMEOUT_S = 120.0
 """How long the training subprocess may take to log its first update."""
 

@@ -8,6 +8,18 @@ from ipp3d.policy.ppo import PPOConfig, TrainConfig
 from ipp3d.policy.rollout import EpisodeConfig
 
 SMALL_NET = PolicyConfig(embed_dim=32, n_heads=2, ff_dim=64)
+TINY_TRAIN_ARGS = [
+    "--workers", "0",
+    "--set", "episodes_per_update=1",
+    "--set", "ppo.epochs=1",
+    "--set", "policy.embed_dim=16",
+    "--set", "policy.n_heads=2",
+    "--set", "policy.ff_dim=32",
+    "--set", "episode.budget_low=0.4",
+    "--set", "episode.budget_high=0.4",
+    "--set", "mission.graph.k=4",
+]  # fmt: skip
+"""``ipp3d train`` arguments of a tiny run: a 16-wide network on K = 4 graphs, budget 0.4."""
 
 
 def tiny_mission_config(**changes: object) -> TrainConfig:
