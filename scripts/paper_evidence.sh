@@ -14,6 +14,9 @@
 #   paper-rl              ... rl with dynamic-k20-paper
 #   paper-catnipp         ... CAtNIPP g. and ts. (global-exploration, zero-shot)
 #   sweep                 the compute sweep of the search planners (benchmarks/compute_sweep.py)
+#   reports               the combined tables with paired comparisons, from the folders so far:
+#                         Table II (against K = 20), Table III (full vs exploration reward),
+#                         Table I in the paper setting (against greedy)
 # NAME is a dynamic-kK, dynamic-k20-150k, dynamic-k20-exploration, dynamic-k20-paper,
 # global-full or global-exploration. The training itself is scripts/train_queue.sh.
 set -euo pipefail
@@ -107,6 +110,36 @@ for step in "$@"; do
       $ipp3d benchmark --planners catnipp-ts --config configs/paper-setting.yaml \
         --set graph.kind=global "${FEW[@]}" --workers "$workers" \
         --out docs/results/paper-setting/catnipp-ts
+      ;;
+    reports)
+      # Table II: every K (and the global graph) against the 150k-matched K = 20 run
+      t2=()
+      for n in dynamic-k10 dynamic-k20-150k dynamic-k30 dynamic-k40 dynamic-k50 global-full; do
+        [ -f "docs/results/table2/$n/summary.json" ] && t2+=("docs/results/table2/$n")
+      done
+      if [ -f docs/results/table2/dynamic-k20-150k/summary.json ] && [ ${#t2[@]} -gt 1 ]; then
+        $ipp3d report "${t2[@]}" --baseline docs/results/table2/dynamic-k20-150k \
+          --out docs/results/table2/report
+      else
+        echo "Table II report waits for docs/results/table2/dynamic-k20-150k"
+      fi
+      # Table III: exploration-only against the full reward, per graph
+      for pair in "dynamic-k20-150k:table2 dynamic-k20-exploration:table3" \
+        "global-full:table2 global-exploration:table3"; do
+        set -- $pair
+        full="docs/results/${1#*:}/${1%%:*}" explo="docs/results/${2#*:}/${2%%:*}"
+        if [ -f "$full/summary.json" ] && [ -f "$explo/summary.json" ]; then
+          $ipp3d report "$full" "$explo" --baseline "$full" --out "docs/results/table3/report-${1%%:*}"
+        else
+          echo "Table III report waits for $full and $explo"
+        fi
+      done
+      # Table I in the paper setting, every folder so far against greedy
+      t1=()
+      for n in baselines search rl catnipp-g catnipp-ts; do
+        [ -f "docs/results/paper-setting/$n/summary.json" ] && t1+=("docs/results/paper-setting/$n")
+      done
+      $ipp3d report "${t1[@]}" --baseline greedy --out docs/results/paper-setting/table1
       ;;
     sweep)
       $python benchmarks/compute_sweep.py --out docs/results/compute-sweep --workers "$workers"

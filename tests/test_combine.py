@@ -13,6 +13,7 @@ from ipp3d.errors import ConfigError
 from ipp3d.evaluation.benchmark import run_benchmark
 from ipp3d.evaluation.combine import combine
 from ipp3d.evaluation.folder import Protocol
+from ipp3d.mission import MissionConfig
 
 BUDGET = 0.8
 
@@ -162,16 +163,20 @@ def test_baseline_may_be_given_as_the_table_shows_it(
     assert paired["baseline"] == "greedy (ucb_beta=3.0)"
 
 
+def _on_k5_graph(planner: str, out: Path) -> MissionConfig:
+    """Benchmark ``planner`` on folder ``b``'s worlds with K = 5; the default config."""
+    config = MissionConfig()
+    small_k = config.replace(graph=dataclasses.replace(config.graph, k=5))
+    other = Protocol((planner,), "random", worlds=2, trials=1, budget=BUDGET, config=small_k)
+    run_benchmark(other, out, workers=1, progress=False)
+    return config
+
+
 def test_folders_on_other_graphs_are_one_row_per_graph(
     folders: dict[str, Path], tmp_path: Path
 ) -> None:
     """The graph is the planner's action space: folders differing only there combine."""
-    from ipp3d.mission import MissionConfig
-
-    config = MissionConfig()
-    small_k = config.replace(graph=dataclasses.replace(config.graph, k=5))
-    other = Protocol(("greedy",), "random", worlds=2, trials=1, budget=BUDGET, config=small_k)
-    run_benchmark(other, tmp_path / "k5", workers=1, progress=False)
+    config = _on_k5_graph("greedy", tmp_path / "k5")
     summary = combine(
         [folders["b"], tmp_path / "k5"],
         tmp_path / "out",
@@ -189,3 +194,21 @@ def test_folders_on_other_graphs_are_one_row_per_graph(
     run_benchmark(shot, tmp_path / "shot", workers=1, progress=False)
     with pytest.raises(ConfigError, match=r"config differ"):
         combine([folders["b"], tmp_path / "shot"], tmp_path / "out2")
+
+
+def test_baseline_may_be_a_folder_of_one_planner(folders: dict[str, Path], tmp_path: Path) -> None:
+    combine([folders["a"], folders["b"]], tmp_path / "out", baseline=str(folders["b"]))
+    [paired] = json.loads((tmp_path / "out" / "paired.json").read_text())
+    assert paired["baseline"] == "greedy"
+    assert paired["planner"] == "random"
+
+
+def test_baseline_may_be_a_planner_name_with_one_row(
+    folders: dict[str, Path], tmp_path: Path
+) -> None:
+    """Rows tagged with their graph are still found by the planner's name when unique."""
+    config = _on_k5_graph("random", tmp_path / "k5")
+    combine([folders["b"], tmp_path / "k5"], tmp_path / "out", baseline="greedy")
+    [paired] = json.loads((tmp_path / "out" / "paired.json").read_text())
+    assert paired["baseline"] == f"greedy [graph.k={config.graph.k}]"
+    assert paired["planner"] == "random [graph.k=5]"

@@ -21,7 +21,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="ROW",
         help="also compare every other row with this one, paired over the worlds both "
         "ran (paired.md, paired.json); ROW is a label of the table, e.g. greedy or "
-        "'rl (model=dynamic-k10)'",
+        "'rl (model=dynamic-k10)', or an input folder holding one planner",
     )
     p.set_defaults(run=run)
 

@@ -86,7 +86,7 @@ def combine(
             rows += [{**r, "planner": key} for r in folder_rows if r["planner"] == name]
     planners = tuple(owner)
     if baseline is not None:
-        baseline = _resolve_row(baseline, shown)
+        baseline = _resolve_row(baseline, shown, owner, settings)
     summary = summarise(rows, planners)
     for name, s in summary.items():
         s["trials_per_world"] = s["missions"] // s["worlds"] if s["worlds"] else 0
@@ -135,13 +135,30 @@ def _graph_tags(protocols: list[dict[str, Any]]) -> list[str]:
     return [" [" + ", ".join(f"{GRAPH_KEY}.{f}={g.get(f)}" for f in fields) + "]" for g in graphs]
 
 
-def _resolve_row(row: str, shown: dict[str, str]) -> str:
-    """The report key of ``row``: a planner name or a label as the table shows it."""
+def _resolve_row(
+    row: str,
+    shown: dict[str, str],
+    owner: dict[str, Path],
+    settings: dict[str, tuple[str, dict[str, Any]]],
+) -> str:
+    """The report key of ``row``: a label as the table shows it, a planner name with a
+    single row, or an input folder that holds a single planner."""
     if row in shown:
         return row
     for key, label in shown.items():
         if label == row:
             return key
+    named = [k for k in shown if settings[k][0] == row]
+    if len(named) == 1:
+        return named[0]
+    in_folder = [k for k, f in owner.items() if f.resolve() == Path(row).resolve()]
+    if len(in_folder) == 1:
+        return in_folder[0]
+    if in_folder:
+        raise ConfigError(
+            f"baseline folder {row} holds {len(in_folder)} planners; name one of "
+            + ", ".join(repr(shown[k]) for k in in_folder)
+        )
     raise ConfigError(
         f"baseline {row!r} is not a row of the report; the rows are "
         + ", ".join(repr(v) for v in shown.values())
