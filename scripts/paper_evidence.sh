@@ -14,6 +14,8 @@
 #   paper-rl              ... rl with dynamic-k20-paper
 #   paper-catnipp         ... CAtNIPP g. and ts. (global-exploration, zero-shot)
 #   sweep                 the compute sweep of the search planners (benchmarks/compute_sweep.py)
+#   speed                 Table II's replanning ms/step of every shipped model, side by side
+#                         (benchmarks/model_speed.py)
 #   reports               the combined tables with paired comparisons, from the folders so far:
 #                         Table II (against K = 20), Table III (full vs exploration reward),
 #                         Table I in the paper setting (against greedy)
@@ -140,6 +142,9 @@ for step in "$@"; do
         [ -f "docs/results/paper-setting/$n/summary.json" ] && t1+=("docs/results/paper-setting/$n")
       done
       $ipp3d report "${t1[@]}" --baseline greedy --out docs/results/paper-setting/table1
+      ;;
+    speed)
+      $python benchmarks/model_speed.py --worlds 3 --out docs/results/table2/speed
       ;;
     sweep)
       $python benchmarks/compute_sweep.py --out docs/results/compute-sweep --workers "$workers"
