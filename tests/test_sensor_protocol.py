@@ -189,6 +189,28 @@ def test_photos_along_predicts_each_leg_of_a_chain(arrival_shot: bool) -> None:
         assert predicted.tolist() == observed
 
 
+@pytest.mark.parametrize("arrival_shot", [False, True])
+def test_photo_points_are_where_the_mission_photographs(arrival_shot: bool) -> None:
+    """Every candidate leg's predicted photos, then the one flown: the same poses."""
+    rng = np.random.default_rng(11)
+    mission = Mission(_world(), MissionConfig().replace(arrival_shot=arrival_shot))
+    for _ in range(25):
+        here = np.asarray(mission.pose.position)
+        steps = rng.choice([0.0, 0.07, 0.13, 0.26], (6, 1)) * rng.choice([-1.0, 1.0], (6, 3))
+        targets = np.clip(here + steps, 0.05, 0.95)
+        yaws = rng.choice([0.0, math.pi / 2, math.pi], (6, 1))
+        candidates = np.hstack([targets, yaws])
+        photos = mission.photo_points(candidates)
+        pick = int(rng.integers(6))
+        pose = Pose(*candidates[pick])
+        if pose.yaw == mission.pose.yaw and not steps[pick].any():
+            continue
+        before = len(mission.observation_poses)
+        mission.fly_to(pose)
+        taken = np.array([list(p) for p in mission.observation_poses[before:]]).reshape(-1, 4)
+        np.testing.assert_allclose(photos.poses[photos.leg == pick], taken, atol=1e-12)
+
+
 def test_greedy_does_not_spend_the_paper_schedule_turning_in_place() -> None:
     from ipp3d.evaluation.runner import run_mission
     from ipp3d.planners import make_planner

@@ -9,7 +9,6 @@ with any pose (scripted paths).
 
 from __future__ import annotations
 
-import math
 import time
 from typing import NamedTuple
 
@@ -24,16 +23,13 @@ from ipp3d.graph.dynamic_graph import DynamicGraph
 from ipp3d.graph.view import ViewVolume
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.reward import Reward, combine, high_interest, workspace_actions
+from ipp3d.mission.schedule import SHOT_EPS, LegPhotos, leg_offsets, leg_photos
 from ipp3d.sensing.base import Sensor
 from ipp3d.sensing.models import make_sensor
 from ipp3d.world.pose import Pose, wrap_yaw
 from ipp3d.world.traversal import segment_blocked, traversal_buffer
 from ipp3d.world.voxels import FREE
 from ipp3d.world.world import World
-
-_SHOT_EPS = 1e-9
-"""Slack when counting the equidistant shots of a leg without an arrival shot: a shot
-point that float noise puts just past the leg's end still belongs to this leg."""
 
 
 class StepTiming(NamedTuple):
@@ -240,9 +236,20 @@ class Mission:
         if self.config.arrival_shot:
             return np.ones(lengths.shape, dtype=np.bool_)
         travelled = self._residual + np.cumsum(lengths, axis=-1)
-        shots = np.floor(travelled / self.config.obs_interval + _SHOT_EPS)
+        shots = np.floor(travelled / self.config.obs_interval + SHOT_EPS)
         before = np.concatenate([np.zeros_like(shots[..., :1]), shots[..., :-1]], axis=-1)
         return (lengths > 0) & (shots > before)
+
+    def photo_points(self, poses: np.ndarray) -> LegPhotos:
+        """Where flying from here to each of ``poses`` (``n x 4``) would photograph
+        (:func:`~ipp3d.mission.schedule.leg_photos` with this mission's residual)."""
+        return leg_photos(
+            self.pose.position,
+            self._residual,
+            poses,
+            self.config.obs_interval,
+            self.config.arrival_shot,
+        )
 
     def view_of(self, graph: DynamicGraph) -> np.ndarray | None:
         """The unknown-view fraction of ``graph``'s nodes in the belief now (padding 0), or
@@ -256,26 +263,12 @@ class Mission:
 
     # -- internals -----------------------------------------------------------------------
     def _shot_poses(self, a: np.ndarray, b: np.ndarray, length: float, target: Pose) -> list[Pose]:
-        """Where the step observes: every ``obs_interval`` of travel, plus the arrival.
-
-        The equidistant points continue the previous steps' (the travel since the last
-        one carries over). With ``arrival_shot`` the arrival pose is added (a pure turn
-        observes there once); without it only the equidistant points are taken, one that
-        falls on the arrival included, and a pure turn observes nothing.
-        """
-        h = self.config.obs_interval
+        """Where the step observes (:mod:`ipp3d.mission.schedule`): every ``obs_interval``
+        of travel continuing the earlier legs, plus the arrival with ``arrival_shot``."""
         arrival = self.config.arrival_shot
-        offsets: list[float] = []
-        if length > 0 and arrival:
-            first = h - self._residual
-            n_between = max(0, math.ceil((length - first) / h - 1e-12)) if first < length else 0
-            offsets = [first + k * h for k in range(n_between)]
-            self._residual = (self._residual + length) % h
-        elif length > 0:
-            travelled = self._residual + length
-            n_points = math.floor(travelled / h + _SHOT_EPS)
-            offsets = [min(k * h - self._residual, length) for k in range(1, n_points + 1)]
-            self._residual = max(travelled - n_points * h, 0.0)
+        offsets, self._residual = leg_offsets(
+            self._residual, length, self.config.obs_interval, arrival
+        )
         shots: list[Pose] = []
         for s in offsets:
             p = a + (s / length) * (b - a)
