@@ -33,7 +33,7 @@ LAYERS: dict[str, int] = {
 }
 """Rank of each package, low to high; a module may import only ranks up to its own."""
 BOTTOM_MODULES = frozenset(
-    {"errors", "config", "io", "seeding", "ray_connect", "_jit_cache", "_parent_watch"}
+    {"errors", "config", "io", "seeding", "shipped", "ray_connect", "_jit_cache", "_parent_watch"}
 )
 """Stand-alone modules of the bottom layer (every layer may use them)."""
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from ipp3d.errors import CheckpointError
-from ipp3d.planners.rl import POLICY_FILE, resolve_checkpoint, shipped_policy_path
+from ipp3d.planners.rl import resolve_checkpoint
+from ipp3d.shipped import POLICY_FILE, shipped_policy_path
 
 
 def test_a_weights_file_or_none(tmp_path: Path) -> None:
@@ -41,7 +42,7 @@ def test_a_folder_without_weights_is_a_clear_error(tmp_path: Path) -> None:
 def test_the_model_option_picks_a_shipped_policy_by_name() -> None:
     from ipp3d.errors import ConfigError
     from ipp3d.planners import make_planner
-    from ipp3d.planners.rl import shipped_models
+    from ipp3d.shipped import shipped_models
 
     assert "dynamic-k20" in shipped_models()
     planner = make_planner("rl", {"model": "dynamic-k20"})

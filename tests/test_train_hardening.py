@@ -376,8 +376,8 @@ def test_init_from_fine_tunes_a_run_without_the_warm_start(tmp_path: Path) -> No
 
 
 def test_init_from_a_shipped_model_resolves_by_name() -> None:
-    from ipp3d.planners.rl import shipped_policy_path
     from ipp3d.policy.ppo import init_path
+    from ipp3d.shipped import shipped_policy_path
 
     assert init_path("dynamic-k20") == shipped_policy_path("dynamic-k20")
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -24,40 +23,16 @@ from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 from ipp3d.planners.lookahead import PolicyLookahead
 from ipp3d.planners.search import DEFAULT_INFO_WEIGHT
-
-SHIPPED_POLICY = "dynamic-k20"
-"""Folder name of the default policy under ``ipp3d/models``."""
-POLICY_FILE = "policy.safetensors"
-
-
-def shipped_policy_path(name: str = SHIPPED_POLICY) -> Path:
-    """Path of a policy shipped inside the package (works from any working directory)."""
-    return Path(str(resources.files("ipp3d") / "models" / name / POLICY_FILE))
-
-
-def shipped_models() -> list[str]:
-    """Names of the policies shipped inside the package (``ipp3d/models/NAME/``)."""
-    root = resources.files("ipp3d") / "models"
-    return sorted(
-        entry.name for entry in root.iterdir() if entry.is_dir() and (entry / POLICY_FILE).is_file()
-    )
+from ipp3d.shipped import SHIPPED_POLICY, shipped_models, shipped_policy_path
 
 
 def resolve_checkpoint(checkpoint: str | None, model: str = SHIPPED_POLICY) -> Path:
     """The weights file for the ``checkpoint`` option, else the shipped policy ``model``."""
     if checkpoint is None:
         return shipped_policy_path(model)
-    path = Path(checkpoint).expanduser()
-    if path.is_dir():
-        from ipp3d.policy.checkpoint import checkpoint_dir
+    from ipp3d.policy.checkpoint import weights_file
 
-        # a run folder: its checkpoint, or the previous one if a replacement was cut short
-        resumable = checkpoint_dir(path / "checkpoint") / POLICY_FILE
-        for candidate in (path / POLICY_FILE, resumable):
-            if candidate.is_file():
-                return candidate
-        raise CheckpointError(f"{path}: no {POLICY_FILE} in this folder or its checkpoint/")
-    return path
+    return weights_file(Path(checkpoint).expanduser())
 
 
 _WARMUP_NODES = 8

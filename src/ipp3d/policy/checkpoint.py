@@ -40,10 +40,10 @@ from safetensors.torch import save as st_save
 from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.io import atomic_write_bytes
 from ipp3d.policy.network import AttentionPolicy, PolicyConfig, build_policy
+from ipp3d.shipped import POLICY_FILE
 
 FORMAT_VERSION = 1
 """Bumped when the checkpoint layout changes incompatibly."""
-POLICY_FILE = "policy.safetensors"
 TRAINER_FILE = "trainer.pt"
 CHECKPOINT_FILES = (TRAINER_FILE, POLICY_FILE)
 """The files of a checkpoint folder, in the order they are written."""
@@ -285,6 +285,20 @@ def old_dir(folder: Path) -> Path:
 def is_complete(folder: Path) -> bool:
     """``folder`` holds both checkpoint files."""
     return all((Path(folder) / name).is_file() for name in CHECKPOINT_FILES)
+
+
+def weights_file(path: Path) -> Path:
+    """The policy weights ``path`` names: a file as it is; a run or model folder's
+    ``policy.safetensors``, else its checkpoint's (or the previous checkpoint's, if a
+    replacement was cut short). CheckpointError for a folder without one."""
+    path = Path(path)
+    if not path.is_dir():
+        return path
+    resumable = checkpoint_dir(path / "checkpoint") / POLICY_FILE
+    for candidate in (path / POLICY_FILE, resumable):
+        if candidate.is_file():
+            return candidate
+    raise CheckpointError(f"{path}: no {POLICY_FILE} in this folder or its checkpoint/")
 
 
 def checkpoint_dir(folder: Path) -> Path:

@@ -55,6 +55,7 @@ from ipp3d.policy.checkpoint import (
     read_policy_metadata,
     save_policy,
     trainer_state_bytes,
+    weights_file,
     write_checkpoint,
 )
 from ipp3d.policy.imitation import ImitationConfig, TeacherFactory, warm_start
@@ -72,6 +73,7 @@ from ipp3d.seeding import (
     stream,
     torch_seed,
 )
+from ipp3d.shipped import shipped_models, shipped_policy_path
 
 ADV_EPS = 1e-8
 """Added to the advantages' standard deviation when they are standardised."""
@@ -562,11 +564,9 @@ def check_resume_config(saved: TrainConfig, requested: TrainConfig, where: Path)
 def init_path(init_from: str) -> Path:
     """The weights file of ``TrainConfig.init_from``: a shipped model's, else the file or
     run folder it names; CheckpointError when there is none."""
-    from ipp3d.planners.rl import resolve_checkpoint, shipped_models
-
     if init_from in shipped_models():
-        return resolve_checkpoint(None, init_from)
-    path = resolve_checkpoint(init_from)
+        return shipped_policy_path(init_from)
+    path = weights_file(Path(init_from).expanduser())
     if not path.is_file():
         raise CheckpointError(
             f"init_from {init_from!r}: no such file or folder, and not a shipped model "
