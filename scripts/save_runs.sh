@@ -6,7 +6,7 @@
 # Copies RUNS_DIR/NAME (stop its training first: SIGTERM writes a checkpoint) to
 # models/NAME-run/: the checkpoint, config, metrics, warm-start log, curve, the validation
 # record if any, and the policy snapshots (the selection needs them); TensorBoard files
-# are left out. Resume with
+# are left out. Write the run's README.md first (scripts/run_readme.py). Resume with
 #   mkdir -p runs && cp -r models/NAME-run runs/NAME && bash scripts/train_queue.sh NAME
 set -euo pipefail
 cd "$(dirname "$0")/.."
