@@ -41,7 +41,10 @@ def main() -> None:
     warm = ""
     if (run / "imitation.csv").exists():
         accuracy = float(list(csv.DictReader((run / "imitation.csv").open()))[-1]["accuracy"])
-        warm = f", `imitation.csv` (the warm start: {accuracy:.0%} accuracy on the greedy demonstrations)"
+        warm = (
+            f", `imitation.csv` (the warm start: {accuracy:.0%} accuracy on the greedy "
+            "demonstrations)"
+        )
     text = f"""# Resumable training state: `{name}`
 
 The run of `{config_of(name, root)}` ({args.description}), stopped with SIGTERM after
