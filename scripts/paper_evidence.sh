@@ -8,7 +8,7 @@
 # STEP is one of
 #   select:NAME   ipp3d validate runs/NAME (finished training) into src/ipp3d/models/NAME
 #   bench:NAME    the main-protocol benchmark of the shipped model NAME (Tables II/III)
-#   table1-catnipp        CAtNIPP g. (25 x 20) and ts. (25 x 2) rows of Table I
+#   table1-catnipp        CAtNIPP ts. (25 x 2) row of Table I (the g. row is bench:global-exploration)
 #   paper-baselines       Table I in the paper setting: random, greedy, dynamic-k20 zero-shot
 #   paper-search          ... the search planners and the oracle (25 x 2)
 #   paper-rl              ... rl with dynamic-k20-paper
@@ -86,8 +86,7 @@ for step in "$@"; do
         $(graph_of "$name") "${MAIN[@]}" --workers "$workers" --out "docs/results/$table/$name"
       ;;
     table1-catnipp)
-      $ipp3d benchmark --planners catnipp-g --set graph.kind=global "${MAIN[@]}" \
-        --workers "$workers" --out docs/results/table1-catnipp/g
+      # catnipp-g's row is bench:global-exploration (the same 25 x 20 missions)
       $ipp3d benchmark --planners catnipp-ts --set graph.kind=global "${FEW[@]}" \
         --workers "$workers" --out docs/results/table1-catnipp/ts
       ;;
