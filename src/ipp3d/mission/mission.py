@@ -23,7 +23,7 @@ from ipp3d.graph.dynamic_graph import DynamicGraph
 from ipp3d.graph.view import ViewVolume
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.reward import Reward, combine, high_interest, workspace_actions
-from ipp3d.mission.schedule import SHOT_EPS, LegPhotos, leg_offsets, leg_photos
+from ipp3d.mission.schedule import LegPhotos, leg_offsets, leg_photos, photos_along
 from ipp3d.sensing.base import Sensor
 from ipp3d.sensing.models import make_sensor
 from ipp3d.world.pose import Pose, wrap_yaw
@@ -232,13 +232,9 @@ class Mission:
         ``lengths[p, 1]`` and so on (0 is a turn in place). The schedule is
         :meth:`takes_photo`'s, with the travel carried over from leg to leg.
         """
-        lengths = np.asarray(lengths, dtype=np.float64)
-        if self.config.arrival_shot:
-            return np.ones(lengths.shape, dtype=np.bool_)
-        travelled = self._residual + np.cumsum(lengths, axis=-1)
-        shots = np.floor(travelled / self.config.obs_interval + SHOT_EPS)
-        before = np.concatenate([np.zeros_like(shots[..., :1]), shots[..., :-1]], axis=-1)
-        return (lengths > 0) & (shots > before)
+        return photos_along(
+            self._residual, lengths, self.config.obs_interval, self.config.arrival_shot
+        )
 
     def photo_points(self, poses: np.ndarray) -> LegPhotos:
         """Where flying from here to each of ``poses`` (``n x 4``) would photograph

@@ -40,6 +40,20 @@ def leg_offsets(
     return offsets, max(travelled - n_points * h, 0.0)
 
 
+def photos_along(
+    residual: float, lengths: np.ndarray, interval: float, arrival: bool
+) -> np.ndarray:
+    """Whether each leg of chains of legs takes at least one photo: ``lengths`` is
+    ``P x H`` (chain ``p`` flies ``lengths[p, 0]``, then ``lengths[p, 1]``, ...; 0 is a
+    turn in place), starting with ``residual`` travelled since the last photo."""
+    lengths = np.asarray(lengths, dtype=np.float64)
+    if arrival:
+        return np.ones(lengths.shape, dtype=np.bool_)
+    shots = np.floor((residual + np.cumsum(lengths, axis=-1)) / interval + SHOT_EPS)
+    before = np.concatenate([np.zeros_like(shots[..., :1]), shots[..., :-1]], axis=-1)
+    return (lengths > 0) & (shots > before)
+
+
 class LegPhotos(NamedTuple):
     """The photos of ``n`` candidate legs from one start (see :func:`leg_photos`)."""
 
