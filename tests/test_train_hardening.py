@@ -24,14 +24,16 @@ from ipp3d.policy.checkpoint import (
     POLICY_FILE,
     TRAINER_FILE,
     has_checkpoint,
+    init_mismatch,
     load_policy,
     load_trainer_state,
     old_dir,
     read_policy_file,
     save_policy,
+    widen_view_feature,
     write_checkpoint,
 )
-from ipp3d.policy.network import AttentionPolicy, PolicyConfig
+from ipp3d.policy.network import AttentionPolicy, PolicyConfig, PolicyInput, build_policy
 from ipp3d.policy.ppo import (
     PPOConfig,
     TrainConfig,
@@ -373,6 +375,53 @@ def test_init_from_fine_tunes_a_run_without_the_warm_start(tmp_path: Path) -> No
     final, _, _ = read_policy_file(tuned / "checkpoint" / POLICY_FILE)
     assert any(not torch.equal(final[k], start[k]) for k in start)
     assert TrainConfig.from_yaml(tuned / "config.yaml").init_from == str(first)
+
+
+@pytest.mark.parametrize("tokens", ["node", "position"])
+def test_widening_for_the_view_feature_keeps_the_policy_exact(tokens: str) -> None:
+    """A network without the view feature starts one that reads it: the new column has
+    zero weights, so every output is the original's whatever the view feature says."""
+    small = PolicyConfig(embed_dim=16, n_heads=2, ff_dim=32, tokens=tokens)
+    wide = PolicyConfig.from_dict({**small.to_dict(), "view_feature": True})
+    assert init_mismatch(small, wide) is None
+    assert "view_feature=True in the checkpoint" in str(init_mismatch(wide, small))
+    other = PolicyConfig.from_dict({**wide.to_dict(), "ff_dim": 64})
+    assert "ff_dim=32 in the checkpoint" in str(init_mismatch(small, other))
+    gen = torch.Generator().manual_seed(3)
+    torch.manual_seed(0)
+    base = build_policy(small)
+    widened = build_policy(wide)
+    widened.load_state_dict(widen_view_feature(base.state_dict(), small))
+    n_batch, n_nodes = 3, 12
+    nodes = torch.rand(n_batch, n_nodes, 9, generator=gen)
+    valid = torch.ones(n_batch, n_nodes, dtype=torch.bool)
+    legal = torch.rand(n_batch, n_nodes, generator=gen) < 0.6
+    legal[:, 1] = True
+    rest = (legal, valid, torch.zeros(n_batch, dtype=torch.long), torch.full((n_batch,), 0.4))
+    state = (torch.zeros(n_batch, 16), torch.zeros(n_batch, 16))
+    ref = base(PolicyInput(nodes, valid, rest[0], rest[2], rest[3], *state))
+    view = torch.rand(n_batch, n_nodes, 1, generator=gen)
+    got = widened(
+        PolicyInput(torch.cat([nodes, view], -1), valid, rest[0], rest[2], rest[3], *state)
+    )
+    assert torch.allclose(got.log_probs, ref.log_probs, atol=1e-6)
+    assert torch.allclose(got.value, ref.value, atol=1e-6)
+
+
+def test_init_from_adds_the_view_feature_to_a_run(tmp_path: Path) -> None:
+    first = tmp_path / "first"
+    assert main(["train", "--out", str(first), "--total-steps", "1", *TINY]) == 0
+    tuned = tmp_path / "tuned"
+    view = ["--set", "policy.view_feature=true", "--set", "mission.graph.view_feature=true"]
+    assert main(["train", "--out", str(tuned), "--total-steps", "1", *TINY, *view,
+                 "--set", f"init_from={first}"]) == 0  # fmt: skip
+    _, saved, _ = read_policy_file(tuned / "checkpoint" / POLICY_FILE)
+    assert saved.view_feature
+    # and the other way round is refused before anything is written
+    back = tmp_path / "back"
+    assert main(["train", "--out", str(back), "--total-steps", "1", *TINY,
+                 "--set", f"init_from={tuned}"]) == 2  # fmt: skip
+    assert not back.exists()
 
 
 def test_init_from_a_shipped_model_resolves_by_name() -> None:

@@ -39,7 +39,7 @@ from safetensors.torch import save as st_save
 
 from ipp3d.errors import CheckpointError, ConfigError
 from ipp3d.io import atomic_write_bytes
-from ipp3d.policy.network import AttentionPolicy, PolicyConfig, build_policy
+from ipp3d.policy.network import N_BASE_FEATURES, AttentionPolicy, PolicyConfig, build_policy
 from ipp3d.shipped import POLICY_FILE
 
 FORMAT_VERSION = 1
@@ -246,6 +246,56 @@ def load_policy(path: Path, config: PolicyConfig | None = None) -> AttentionPoli
     check_weights(policy, tensors, str(path))
     policy.load_state_dict(tensors)
     return policy
+
+
+def init_mismatch(saved: PolicyConfig, configured: PolicyConfig) -> str | None:
+    """Why weights of network ``saved`` cannot start a training of ``configured``, or None.
+
+    The networks must be equal, except that a network without the view feature may start
+    one that reads it (:func:`widen_view_feature`)."""
+    if saved == configured:
+        return None
+    if not saved.view_feature and configured.view_feature:
+        widened = PolicyConfig.from_dict({**saved.to_dict(), "view_feature": True})
+        if widened == configured:
+            return None
+    return config_mismatch(saved, configured)
+
+
+def widen_view_feature(
+    tensors: dict[str, torch.Tensor], saved: PolicyConfig
+) -> dict[str, torch.Tensor]:
+    """Weights of a network without the view feature, for the same network reading it.
+
+    The view feature is the input column after the base node features; its weights are
+    zero, so the widened network computes exactly what ``tensors`` did until training
+    moves them. With position tokens the column is inserted in every yaw's block of the
+    token embedding and in the per-node key projection."""
+    n_in = saved.n_input_features
+    n_blocks = {"embed.weight": 1 if saved.tokens == "node" else saved.n_yaws}
+    if saved.tokens == "position":
+        n_blocks["node_key.weight"] = 1
+    out = dict(tensors)
+    for key, blocks in n_blocks.items():
+        weight = tensors[key]
+        parts = []
+        for b in range(blocks):
+            block = weight[:, b * n_in : (b + 1) * n_in]
+            zero = torch.zeros(weight.shape[0], 1, dtype=weight.dtype)
+            parts += [block[:, :N_BASE_FEATURES], zero, block[:, N_BASE_FEATURES:]]
+        out[key] = torch.cat(parts, dim=1).contiguous()
+    return out
+
+
+def init_weights(path: Path, configured: PolicyConfig) -> dict[str, torch.Tensor]:
+    """The weights of policy file ``path`` for a training of network ``configured``
+    (widened by :func:`widen_view_feature` where needed); CheckpointError otherwise."""
+    tensors, saved, _ = read_policy_file(path)
+    if (why := init_mismatch(saved, configured)) is not None:
+        raise CheckpointError(f"{path}: init_from {why}")
+    if saved != configured:
+        tensors = widen_view_feature(tensors, saved)
+    return tensors
 
 
 # -- trainer state -----------------------------------------------------------------------

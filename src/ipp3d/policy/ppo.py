@@ -49,6 +49,8 @@ from ipp3d.policy.checkpoint import (
     check_weights,
     checkpoint_dir,
     config_mismatch,
+    init_mismatch,
+    init_weights,
     load_trainer_state,
     policy_bytes,
     read_policy_file,
@@ -457,8 +459,7 @@ class Trainer:
     def initialise_from(self, path: Path) -> None:
         """Load the policy weights of ``path`` (a ``policy.safetensors``) into the network,
         for fine-tuning; CheckpointError when they are for another network."""
-        check_init_network(path, self.config.policy)
-        tensors, _, _ = read_policy_file(path)
+        tensors = init_weights(path, self.config.policy)
         check_weights(self.policy, tensors, str(path))
         self.policy.load_state_dict(tensors)
 
@@ -578,10 +579,10 @@ def init_path(init_from: str) -> Path:
 def check_init_network(path: Path, policy: PolicyConfig) -> None:
     """CheckpointError unless the ``init_from`` weights at ``path`` are for ``policy``."""
     saved, _ = read_policy_metadata(path)
-    if saved != policy:
+    if (why := init_mismatch(saved, policy)) is not None:
         raise CheckpointError(
-            f"{path}: init_from {config_mismatch(saved, policy)}; set policy to the "
-            "file's network to fine-tune it"
+            f"{path}: init_from {why}; set policy to the file's network (view_feature "
+            "may be added) to fine-tune it"
         )
 
 
