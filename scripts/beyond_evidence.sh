@@ -9,7 +9,7 @@
 #   val:NAME      rl with model NAME on validation worlds 2000-2009 (1 trial, budget 10)
 #                 of every layout family: random and the unseen clustered, rows, uneven;
 #                 folders docs/results/beyond/val/NAME/FAMILY (val:dynamic-k20 is the
-#                 shipped policy's reference)
+#                 shipped policy's reference; val:oracle and val:greedy run those planners)
 #   compare:NAME  paired per-world comparison of val:NAME against val:dynamic-k20, per
 #                 family (docs/results/beyond/val/NAME/FAMILY/vs-dynamic-k20)
 #   test:NAME     the main protocol (25 test worlds x 20 trials) and the three unseen
@@ -40,9 +40,13 @@ for step in "$@"; do
       $ipp3d validate "runs/$name" --workers "$workers" --select-to "src/ipp3d/models/$name"
       ;;
     val:*)
+      case "$name" in
+        oracle | greedy) who=(--planners "$name") ;;
+        *) who=(--planners rl --planner-option "rl.model=$name") ;;
+      esac
       for f in "${FAMILIES[@]}"; do
-        $ipp3d benchmark --planners rl --planner-option "rl.model=$name" --scenario "$f" \
-          "${VAL[@]}" --workers "$workers" --out "docs/results/beyond/val/$name/$f"
+        $ipp3d benchmark "${who[@]}" --scenario "$f" "${VAL[@]}" --workers "$workers" \
+          --out "docs/results/beyond/val/$name/$f"
       done
       ;;
     compare:*)
