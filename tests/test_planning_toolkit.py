@@ -51,6 +51,10 @@ def test_scalar_and_vectorised_turns_agree(a: float, b: float) -> None:
 
 def test_a_turn_is_more_than_the_tolerance_circularly() -> None:
     assert not yaw_changed(0.0, 1e-9)  # float noise is no turn
+    # at the tolerance itself both directions agree (found by hypothesis: the remainder of
+    # a - b and of b - a rounded to opposite sides of YAW_TOL)
+    assert yaw_changed(0.0, YAW_TOL) == yaw_changed(YAW_TOL, 0.0)
+    assert yaw_gap(0.0, YAW_TOL) == yaw_gap(YAW_TOL, 0.0)
     assert not yaw_changed(0.0, TWO_PI - 1e-9)
     assert not yaw_changed(-math.pi / 2, 3 * math.pi / 2)
     assert yaw_changed(0.0, 2 * YAW_TOL)

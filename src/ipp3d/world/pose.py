@@ -42,8 +42,9 @@ def wrap_yaw(yaw: float) -> float:
 
 
 def yaw_gap(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:
-    """Circular distance between yaws, in ``[0, pi]`` (elementwise, broadcasting)."""
-    d = np.remainder(np.subtract(a, b), TWO_PI)
+    """Circular distance between yaws, in ``[0, pi]`` (elementwise, broadcasting); exactly
+    symmetric, as the remainder is taken of ``|a - b|``."""
+    d = np.remainder(np.abs(np.subtract(a, b)), TWO_PI)
     return np.minimum(d, TWO_PI - d)
 
 
@@ -61,7 +62,7 @@ def yaw_changed(a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray | bo
     same arithmetic so a scalar and a batched check never disagree.
     """
     if isinstance(a, float) and isinstance(b, float):
-        d = (a - b) % TWO_PI  # np.remainder's arithmetic, without the array overhead
+        d = abs(a - b) % TWO_PI  # yaw_gap's arithmetic, without the array overhead
         return bool(min(d, TWO_PI - d) > YAW_TOL)
     changed = yaw_gap(a, b) > YAW_TOL
     return bool(changed) if np.ndim(changed) == 0 else changed
