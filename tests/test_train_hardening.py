@@ -360,7 +360,9 @@ def test_a_second_training_in_the_same_folder_is_refused(tmp_path: Path) -> None
 
 
 # -- fine-tuning from existing weights (init_from) ------------------------------------------
-def test_init_from_fine_tunes_a_run_without_the_warm_start(tmp_path: Path) -> None:
+def test_init_from_fine_tunes_a_run_without_the_warm_start(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     first = tmp_path / "first"
     assert main(["train", "--out", str(first), "--total-steps", "1", *TINY]) == 0
     start, _, _ = read_policy_file(first / "checkpoint" / POLICY_FILE)
@@ -368,6 +370,9 @@ def test_init_from_fine_tunes_a_run_without_the_warm_start(tmp_path: Path) -> No
     assert main(["train", "--out", str(tuned), "--total-steps", "1", *TINY,
                  "--set", "imitation.episodes=5", "--set", f"init_from={first}"]) == 0  # fmt: skip
     assert not (tuned / "imitation.csv").exists()  # no warm start
+    out = capsys.readouterr().out
+    assert f"fine-tuning {first} (no warm start)" in out
+    assert "warm start: cloning" not in out
     # the first snapshot is the given weights, the last one was trained from them
     snapshots = sorted((tuned / "snapshots").iterdir())
     initial, _, _ = read_policy_file(snapshots[0])

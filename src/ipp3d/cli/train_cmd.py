@@ -115,7 +115,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.out} already holds a run; pass --resume or another --out")
     config = resolve_config(args)
 
-    if not args.resume and config.imitation.episodes > 0:
+    if not args.resume and config.init_from is not None:
+        print(f"fine-tuning {config.init_from} (no warm start)")
+    elif not args.resume and config.imitation.episodes > 0:
         print(
             f"warm start: cloning greedy on {config.imitation.episodes} missions "
             f"({config.imitation.epochs} epochs) before PPO"
