@@ -26,9 +26,8 @@ import numpy as np
 from ipp3d.config import require
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import Mission, MissionConfig
-from ipp3d.planners import Planner, make_planner, register
-from ipp3d.planners.base import Decision, PlannerConfig
-from ipp3d.planners.search import ucb_per_cost
+from ipp3d.planners import make_planner, register
+from ipp3d.planners.greedy import GreedyConfig, GreedyPlanner
 from ipp3d.world import World, make_scenario
 
 FIRST_WORLD = 2000
@@ -36,25 +35,20 @@ FIRST_WORLD = 2000
 
 
 @dataclasses.dataclass(frozen=True)
-class ViewGreedyConfig(PlannerConfig):
-    """Options of ``view-greedy``; ``--planner-option view-greedy.view_weight=2`` etc."""
+class ViewGreedyConfig(GreedyConfig):
+    """greedy's options plus ``view_weight``; ``--planner-option view-greedy.view_weight=2``."""
 
-    ucb_beta: float = 1.0
-    """Weight of the posterior standard deviation in the UCB utility."""
     view_weight: float = 1.0
     """Utility of a view that is entirely unknown, added to the node's UCB."""
-    min_cost: float = 1e-3
-    """Costs are floored at this value so a free action cannot dominate by division."""
 
     def __post_init__(self) -> None:
-        require(self.ucb_beta >= 0, "ucb_beta must be >= 0")
+        super().__post_init__()
         require(self.view_weight >= 0, "view_weight must be >= 0")
-        require(self.min_cost > 0, "min_cost must be > 0")
 
 
 @register
-class ViewGreedyPlanner(Planner):
-    """Greedy UCB per cost, plus the unknown fraction of each node's view."""
+class ViewGreedyPlanner(GreedyPlanner):
+    """Greedy UCB per cost, plus the unknown fraction of each node's view per cost."""
 
     name = "view-greedy"
     config_class = ViewGreedyConfig
@@ -65,16 +59,14 @@ class ViewGreedyPlanner(Planner):
         graph = dataclasses.replace(config.graph, view_feature=True)
         return dataclasses.replace(config, graph=graph)
 
-    def plan(self, mission: Mission) -> Decision:
-        cfg = self.config
+    def scores(self, mission: Mission) -> np.ndarray:
         graph = mission.graph
         view = mission.view_of(graph)
         assert view is not None  # mission_config switched the feature on
-        base = ucb_per_cost(mission, cfg.ucb_beta, cfg.min_cost)  # -inf where illegal
         # a turn under the paper's schedule photographs nothing: its view is worth 0 too
         view = np.where(mission.takes_photo(graph.poses), view, 0.0)
-        cost = np.maximum(graph.cost, cfg.min_cost)
-        return int(np.argmax(base + cfg.view_weight * view / cost))
+        cost = np.maximum(graph.cost, self.config.min_cost)
+        return super().scores(mission) + self.config.view_weight * view / cost
 
 
 def compare(worlds: int, budget: float, view_weight: float) -> list[tuple[int, float, float]]:
