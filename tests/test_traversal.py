@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ipp3d.world.traversal import (
+    axis_walk,
     segment_blocked,
     segment_clear_with_margin,
     segment_voxels,
@@ -305,3 +306,27 @@ def test_voxel_clearance_is_the_capped_chebyshev_distance():
             dist = int(np.abs(obstacles - np.array(idx)).max(axis=1).min())
             want = min(dist, cap)
             assert voxel_clearance(labels, *idx, FREE, UNKNOWN, cap) == want, (idx, cap)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    o=st.floats(min_value=0.0, max_value=49.999, allow_nan=False),
+    d=st.floats(min_value=-5.0, max_value=5.0, allow_nan=False).filter(lambda v: abs(v) > 1e-6),
+)
+def test_axis_walk_first_crossing_lands_on_a_face(o: float, d: float) -> None:
+    """The first crossing parameter moves ``o`` onto the next face of its voxel, in the step's
+    direction, and one t_delta moves by exactly one voxel."""
+    i = int(np.floor(o))
+    step, t_delta, t_first = axis_walk(o, i, d)
+    assert step == (1 if d > 0 else -1)
+    assert t_delta == pytest.approx(1.0 / abs(d))
+    face = i + 1 if d > 0 else i
+    assert o + t_first * d == pytest.approx(face, abs=1e-9)
+    assert abs(t_delta * d) == pytest.approx(1.0)
+
+
+def test_axis_walk_never_crosses_along_a_zero_component() -> None:
+    step, t_delta, t_first = axis_walk(3.5, 3, 0.0)
+    assert step == 0
+    assert t_delta >= 1e29
+    assert t_first >= 1e29

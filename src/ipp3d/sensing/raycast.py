@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ipp3d._jit_cache import jit
-
-_INF = 1e30
+from ipp3d.world.traversal import axis_walk
 
 
 @jit(nogil=True)
@@ -71,15 +70,9 @@ def cast_rays(
         dy = dirs[r, 1]
         dz = dirs[r, 2]
         ix, iy, iz = i0, j0, k0
-        sx = 1 if dx > 0 else (-1 if dx < 0 else 0)
-        sy = 1 if dy > 0 else (-1 if dy < 0 else 0)
-        sz = 1 if dz > 0 else (-1 if dz < 0 else 0)
-        tdx = abs(1.0 / dx) if dx != 0 else _INF
-        tdy = abs(1.0 / dy) if dy != 0 else _INF
-        tdz = abs(1.0 / dz) if dz != 0 else _INF
-        tmx = ((ix + 1 - ox) if sx > 0 else (ox - ix)) * tdx if sx != 0 else _INF
-        tmy = ((iy + 1 - oy) if sy > 0 else (oy - iy)) * tdy if sy != 0 else _INF
-        tmz = ((iz + 1 - oz) if sz > 0 else (oz - iz)) * tdz if sz != 0 else _INF
+        sx, tdx, tmx = axis_walk(ox, ix, dx)
+        sy, tdy, tmy = axis_walk(oy, iy, dy)
+        sz, tdz, tmz = axis_walk(oz, iz, dz)
         while True:
             lab = labels[ix, iy, iz]
             belief[ix, iy, iz] = lab

@@ -13,6 +13,26 @@ import numpy as np
 from ipp3d._jit_cache import jit
 
 _INF = 1e30
+"""Ray parameter of an axis the direction never crosses (zero component)."""
+
+
+@jit(nogil=True, inline="always")
+def axis_walk(o: float, i: int, d: float) -> tuple[int, float, float]:
+    """One axis of a voxel walk (Amanatides & Woo) from ``o`` (in voxels) inside voxel ``i``.
+
+    For a direction component ``d`` returns the step (+1, -1 or 0), the ray parameter
+    between two crossings of this axis' voxel faces, and the parameter of the first
+    crossing. With ``d`` a unit direction the parameters are distances in voxels, with
+    ``d`` a segment's extent in voxels they are fractions of the segment. Shared by the
+    segment traversal and the camera's ray casting, so that both walk the grid alike.
+    """
+    if d > 0:
+        t_delta = 1.0 / d
+        return 1, t_delta, (i + 1 - o) * t_delta
+    if d < 0:
+        t_delta = -1.0 / d
+        return -1, t_delta, (o - i) * t_delta
+    return 0, _INF, _INF
 
 
 @jit(nogil=True)
@@ -35,15 +55,9 @@ def traverse_segment(p0: np.ndarray, p1: np.ndarray, res: int, out: np.ndarray) 
     ex = min(max(int(np.floor(ox + dx)), 0), res - 1)
     ey = min(max(int(np.floor(oy + dy)), 0), res - 1)
     ez = min(max(int(np.floor(oz + dz)), 0), res - 1)
-    sx = 1 if dx > 0 else (-1 if dx < 0 else 0)
-    sy = 1 if dy > 0 else (-1 if dy < 0 else 0)
-    sz = 1 if dz > 0 else (-1 if dz < 0 else 0)
-    tdx = abs(1.0 / dx) if dx != 0 else _INF
-    tdy = abs(1.0 / dy) if dy != 0 else _INF
-    tdz = abs(1.0 / dz) if dz != 0 else _INF
-    tmx = ((ix + 1 - ox) if sx > 0 else (ox - ix)) * tdx if sx != 0 else _INF
-    tmy = ((iy + 1 - oy) if sy > 0 else (oy - iy)) * tdy if sy != 0 else _INF
-    tmz = ((iz + 1 - oz) if sz > 0 else (oz - iz)) * tdz if sz != 0 else _INF
+    sx, tdx, tmx = axis_walk(ox, ix, dx)
+    sy, tdy, tmy = axis_walk(oy, iy, dy)
+    sz, tdz, tmz = axis_walk(oz, iz, dz)
     n = 0
     limit = out.shape[0]
     while n < limit:
