@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,11 +19,12 @@ import numpy as np
 
 from ipp3d.config import require
 from ipp3d.errors import CheckpointError, ConfigError
+from ipp3d.graph.view import ViewVolume
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 from ipp3d.planners.lookahead import PolicyLookahead
-from ipp3d.planners.search import DEFAULT_INFO_WEIGHT
+from ipp3d.planners.search import DEFAULT_INFO_WEIGHT, MIN_COST
 from ipp3d.shipped import SHIPPED_POLICY, shipped_models, shipped_policy_path
 
 
@@ -79,12 +81,25 @@ class RLConfig(PlannerConfig):
     lookahead_score: Literal["information", "return"] = "information"
     """What ranks the paths: their views' information, or the policy's own estimates (the
     simulated exploration rewards plus the critic's value where the path ends)."""
+    view_bonus: float = 0.0
+    """Weight of a next-best-view term added to the policy's log-probabilities: each node's
+    unknown view fraction (:class:`~ipp3d.graph.view.ViewVolume`) per unit of its cost,
+    0 for a move that takes no photo; the decision is the legal node of highest sum.
+    0 takes the policy's most probable node alone (the paper)."""
 
     def __post_init__(self) -> None:
         require(self.threads >= 1, "threads must be >= 1")
         require(self.lookahead_samples >= 1, "lookahead_samples must be >= 1")
         require(self.lookahead_horizon >= 1, "lookahead_horizon must be >= 1")
         require(self.lookahead_info_weight >= 0, "lookahead_info_weight must be >= 0")
+        require(
+            math.isfinite(self.view_bonus) and self.view_bonus >= 0,
+            "view_bonus must be a finite number >= 0",
+        )
+        require(
+            self.view_bonus == 0 or self.lookahead_samples == 1,
+            "view_bonus and lookahead_samples > 1 cannot be combined (set one of them only)",
+        )
 
 
 @register
@@ -115,6 +130,7 @@ class RLPlanner(Planner):
         self.path = path
         self.policy = _load(str(path.resolve()), path.stat().st_mtime_ns)
         self._state = self.policy.initial_state()
+        self._view: ViewVolume | None = None
         cfg = self.config
         self.lookahead = (
             PolicyLookahead(
@@ -156,6 +172,11 @@ class RLPlanner(Planner):
                 f"a graph with {n_yaws} yaws (graph.yaws)"
             )
         self._state = self.policy.initial_state()
+        if self.config.view_bonus > 0:
+            # the mission's own view volume when its nodes carry the feature, else ours
+            self._view = mission.view_volume or ViewVolume(
+                mission.config.sensor, mission.belief.labels.shape[0], mission.config.graph.yaws
+            )
 
     def plan(self, mission: Mission) -> Decision:
         import torch
@@ -167,4 +188,19 @@ class RLPlanner(Planner):
         self._state = (out.h, out.c)
         if self.lookahead is not None:
             return self.lookahead.decide(mission, out.log_probs, self._state, self.rng)
+        if self._view is not None:
+            return self._with_view_bonus(mission, out.log_probs[0].numpy())
         return int(torch.argmax(out.log_probs[0]))
+
+    def _with_view_bonus(self, mission: Mission, log_probs: np.ndarray) -> int:
+        """The legal node of highest log-probability plus ``view_bonus`` x its unknown
+        view fraction per unit cost (illegal nodes have log-probability -inf)."""
+        assert self._view is not None
+        g = mission.graph
+        n = log_probs.shape[0]
+        poses, valid = g.poses[:n], g.valid[:n]
+        bonus = np.zeros(n)
+        bonus[valid] = self._view.unknown_fraction(mission.belief.labels, poses[valid])
+        bonus *= mission.takes_photo(poses)  # a move without a photo reveals nothing
+        bonus /= np.maximum(g.cost[:n], MIN_COST)
+        return int(np.argmax(log_probs + self.config.view_bonus * bonus))
