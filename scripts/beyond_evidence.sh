@@ -6,15 +6,19 @@
 # Steps:
 #   select:NAME   pick runs/NAME's best snapshot on the validation worlds (ipp3d validate,
 #                 random layout, 2000-2029) and ship it as src/ipp3d/models/NAME
-#   val:NAME      rl with model NAME on validation worlds 2000-2009 (1 trial, budget 10)
-#                 of every layout family: random and the unseen clustered, rows, uneven;
-#                 folders docs/results/beyond/val/NAME/FAMILY (val:dynamic-k20 is the
-#                 shipped policy's reference; val:oracle and val:greedy run those planners)
-#   compare:NAME  paired per-world comparison of val:NAME against val:dynamic-k20, per
-#                 family (docs/results/beyond/val/NAME/FAMILY/vs-dynamic-k20)
-#   test:NAME     the main protocol (25 test worlds x 20 trials) and the three unseen
+#   val:WHO       WHO on validation worlds 2000-2009 (1 trial, budget 10) of every layout
+#                 family: random and the unseen clustered, rows, uneven; folders
+#                 docs/results/beyond/val/WHO/FAMILY (val:dynamic-k20 is the shipped
+#                 policy's reference)
+#   valb:WHO      the same on the second validation set, worlds 2010-2029
+#                 (docs/results/beyond/val-b/WHO/FAMILY)
+#   compare:WHO   paired per-world comparison of val:WHO (and valb:WHO where it exists)
+#                 against dynamic-k20, per family (.../WHO/FAMILY/vs-dynamic-k20)
+#   test:WHO      the main protocol (25 test worlds x 20 trials) and the three unseen
 #                 families (10 test worlds x 2 trials), as in docs/results.md
-# Test worlds are used only by test:, for a model already chosen on the validation worlds.
+# WHO is a shipped model NAME (rl with that model), oracle or greedy, or view-bonus-W (rl
+# with the shipped policy and --planner-option rl.view_bonus=W).
+# Test worlds are used only by test:, for a setting already chosen on the validation worlds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export OPENBLAS_NUM_THREADS=1
@@ -24,9 +28,18 @@ if [ "${1:-}" = "--workers" ]; then
   workers=$2
   shift 2
 fi
-[ $# -ge 1 ] || { sed -n 2,18p "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n 2,22p "$0" >&2; exit 2; }
 FAMILIES=(random clustered rows uneven)
 VAL=(--seed0 2000 --worlds 10 --trials 1 --budget 10)
+VALB=(--seed0 2010 --worlds 20 --trials 1 --budget 10)
+
+who_of() {  # the planner arguments of WHO
+  case "$1" in
+    oracle | greedy) echo "--planners $1" ;;
+    view-bonus-*) echo "--planners rl --planner-option rl.view_bonus=${1#view-bonus-}" ;;
+    *) echo "--planners rl --planner-option rl.model=$1" ;;
+  esac
+}
 
 for step in "$@"; do
   echo "== $step"
@@ -39,30 +52,31 @@ for step in "$@"; do
       fi
       $ipp3d validate "runs/$name" --workers "$workers" --select-to "src/ipp3d/models/$name"
       ;;
-    val:*)
-      case "$name" in
-        oracle | greedy) who=(--planners "$name") ;;
-        *) who=(--planners rl --planner-option "rl.model=$name") ;;
-      esac
+    val:* | valb:*)
+      read -ra who <<<"$(who_of "$name")"
+      if [ "${step%%:*}" = val ]; then worlds=("${VAL[@]}") dir=val; else worlds=("${VALB[@]}") dir=val-b; fi
       for f in "${FAMILIES[@]}"; do
-        $ipp3d benchmark "${who[@]}" --scenario "$f" "${VAL[@]}" --workers "$workers" \
-          --out "docs/results/beyond/val/$name/$f"
+        $ipp3d benchmark "${who[@]}" --scenario "$f" "${worlds[@]}" --workers "$workers" \
+          --out "docs/results/beyond/$dir/$name/$f"
       done
       ;;
     compare:*)
-      for f in "${FAMILIES[@]}"; do
-        $ipp3d report "docs/results/beyond/val/dynamic-k20/$f" "docs/results/beyond/val/$name/$f" \
-          --baseline "docs/results/beyond/val/dynamic-k20/$f" \
-          --out "docs/results/beyond/val/$name/$f/vs-dynamic-k20"
+      for dir in val val-b; do
+        [ -d "docs/results/beyond/$dir/$name" ] || continue
+        for f in "${FAMILIES[@]}"; do
+          $ipp3d report "docs/results/beyond/$dir/dynamic-k20/$f" "docs/results/beyond/$dir/$name/$f" \
+            --baseline "docs/results/beyond/$dir/dynamic-k20/$f" \
+            --out "docs/results/beyond/$dir/$name/$f/vs-dynamic-k20"
+        done
       done
       ;;
     test:*)
-      $ipp3d benchmark --planners rl --planner-option "rl.model=$name" --worlds 25 --trials 20 \
-        --budget 10 --workers "$workers" --out "docs/results/beyond/test/$name/random"
+      read -ra who <<<"$(who_of "$name")"
+      $ipp3d benchmark "${who[@]}" --worlds 25 --trials 20 --budget 10 --workers "$workers" \
+        --out "docs/results/beyond/test/$name/random"
       for f in clustered rows uneven; do
-        $ipp3d benchmark --planners rl --planner-option "rl.model=$name" --scenario "$f" \
-          --worlds 10 --trials 2 --budget 10 --workers "$workers" \
-          --out "docs/results/beyond/test/$name/$f"
+        $ipp3d benchmark "${who[@]}" --scenario "$f" --worlds 10 --trials 2 --budget 10 \
+          --workers "$workers" --out "docs/results/beyond/test/$name/$f"
       done
       ;;
     *)

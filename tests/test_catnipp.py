@@ -167,6 +167,15 @@ def test_catnipp_ts_executes_the_best_sampled_path(test_world: World, weights: s
     assert [r["x"] for r in a.trajectory] == [r["x"] for r in b.trajectory]
 
 
+@pytest.mark.parametrize("option", [{"view_bonus": 1.0}, {"lookahead_samples": 4}])
+def test_catnipp_ts_refuses_the_argmax_planners_decision_options(
+    option: dict[str, object],
+) -> None:
+    """Options of rl's decision that trajectory sampling would silently ignore."""
+    with pytest.raises(ConfigError, match="catnipp-ts samples its own paths"):
+        make_planner("catnipp-ts", option)
+
+
 def test_position_policy_refuses_a_graph_with_other_yaws(test_world: World, weights: str) -> None:
     graph = dataclasses.replace(SMALL_GLOBAL, yaws=(0.0, np.pi))
     mission = Mission(test_world, MissionConfig(budget=1.0, graph=graph), seed=0)

@@ -84,6 +84,10 @@ class CatnippTSConfig(CatnippConfig):
         require(self.samples >= 1, "samples must be >= 1")
         require(self.horizon >= 1, "horizon must be >= 1")
         require(1 <= self.execute <= self.horizon, "execute must be in [1, horizon]")
+        require(
+            self.view_bonus == 0 and self.lookahead_samples == 1,
+            "catnipp-ts samples its own paths: view_bonus and lookahead_samples do not apply",
+        )
 
 
 @register
