@@ -8,10 +8,12 @@ flies the same budget-10 missions (test worlds from 1000, mission seed 0) with t
 mission config it was trained with (its graph, sensor and observation schedule; global
 policies on CAtNIPP's 200 positions), through the planner that runs it (``rl`` for the
 dynamic graph, ``catnipp-g`` for the global one). Each row gives its ratio to the
-baseline model measured first in the same run.
+baseline model measured first in the same run. ``--view-bonus W`` adds a row for the
+baseline model flown with ``rl.view_bonus=W`` (the next-best-view term at decision time),
+right after the baseline.
 
     .venv/bin/python benchmarks/model_speed.py [--models dynamic-k10,dynamic-k20,...]
-        [--worlds 3] [--baseline dynamic-k20] [--out bench/model-speed]
+        [--worlds 3] [--baseline dynamic-k20] [--view-bonus W] [--out bench/model-speed]
 """
 
 from __future__ import annotations
@@ -67,12 +69,20 @@ def main() -> None:
     ap.add_argument("--baseline", default=BASELINE)
     ap.add_argument("--worlds", type=int, default=3, help="test worlds from seed 1000")
     ap.add_argument("--out", type=Path, default=None, help="folder for speed.json / .csv / .md")
+    ap.add_argument(
+        "--view-bonus", type=float, default=None, help="also fly the baseline with this bonus"
+    )
     args = ap.parse_args()
+    if args.view_bonus is not None and not (np.isfinite(args.view_bonus) and args.view_bonus > 0):
+        ap.error("--view-bonus must be a positive number")
     names = args.models.split(",")
     unknown = [n for n in [*names, args.baseline] if n not in shipped_models()]
     if unknown:
         ap.error(f"not shipped: {', '.join(unknown)} (shipped: {', '.join(shipped_models())})")
     names = [args.baseline] + [n for n in names if n != args.baseline]
+    runs: list[tuple[str, dict[str, object]]] = [(n, {"model": n}) for n in names]
+    if args.view_bonus is not None:
+        runs.insert(1, (args.baseline, {"model": args.baseline, "view_bonus": args.view_bonus}))
     worlds = [World(random_orchard(TEST_SEED0 + w)) for w in range(args.worlds)]
     warm_up()
     head = (
@@ -88,20 +98,21 @@ def main() -> None:
     print("\n".join(lines), flush=True)
     rows = []
     base_ms = None
-    for name in names:
+    for name, options in runs:
         planner_name, config = model_setting(name)
+        label = name if len(options) == 1 else f"{name} + view_bonus={args.view_bonus:g}"
         ms: list[float] = []
         found, steps = [], 0
         for world in worlds:
-            planner = make_planner(planner_name, {"model": name})
+            planner = make_planner(planner_name, options)
             result = run_mission(world, planner, config, seed=0)
             ms += result.replan_ms
             found.append(result.mission.discovered_pct)
             steps += result.mission.steps
         mean = float(np.mean(ms))
-        base_ms = mean if name == args.baseline else base_ms
+        base_ms = mean if base_ms is None else base_ms  # the baseline runs first
         row = {
-            "model": name,
+            "model": label,
             "planner": planner_name,
             "graph": graph_label(config),
             "steps": steps,
@@ -112,7 +123,7 @@ def main() -> None:
         }
         rows.append(row)
         line = (
-            f"| `{name}` | {planner_name} | {row['graph']} | {steps} | {row['median_ms']:.2f} | "
+            f"| `{label}` | {planner_name} | {row['graph']} | {steps} | {row['median_ms']:.2f} | "
             f"{row['mean_ms']:.2f} | {row['ratio']:.2f}x | {row['discovered_pct']:.1f} |"
         )
         lines.append(line)
