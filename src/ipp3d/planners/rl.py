@@ -174,9 +174,10 @@ class RLPlanner(Planner):
         self._state = self.policy.initial_state()
         if self.config.view_bonus > 0:
             # the mission's own view volume when its nodes carry the feature, else ours
-            self._view = mission.view_volume or ViewVolume(
-                mission.config.sensor, mission.belief.labels.shape[0], mission.config.graph.yaws
-            )
+            self._view = mission.view_volume
+            if self._view is None:
+                res = mission.belief.labels.shape[0]
+                self._view = ViewVolume(mission.config.sensor, res, mission.config.graph.yaws)
 
     def plan(self, mission: Mission) -> Decision:
         import torch
