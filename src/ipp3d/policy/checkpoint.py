@@ -23,6 +23,7 @@ so a crafted or damaged file is a :class:`CheckpointError`, not a huge allocatio
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import os
@@ -252,7 +253,10 @@ def init_mismatch(saved: PolicyConfig, configured: PolicyConfig) -> str | None:
     """Why weights of network ``saved`` cannot start a training of ``configured``, or None.
 
     The networks must be equal, except that a network without the view feature may start
-    one that reads it (:func:`widen_view_feature`)."""
+    one that reads it (:func:`widen_view_feature`), and the fixed ``view_prior`` term (no
+    weights) may differ."""
+    saved = dataclasses.replace(saved, view_prior=0.0)
+    configured = dataclasses.replace(configured, view_prior=0.0)
     if saved == configured:
         return None
     if not saved.view_feature and configured.view_feature:
@@ -293,7 +297,7 @@ def init_weights(path: Path, configured: PolicyConfig) -> dict[str, torch.Tensor
     tensors, saved, _ = read_policy_file(path)
     if (why := init_mismatch(saved, configured)) is not None:
         raise CheckpointError(f"{path}: init_from {why}")
-    if saved != configured:
+    if configured.view_feature and not saved.view_feature:
         tensors = widen_view_feature(tensors, saved)
     return tensors
 

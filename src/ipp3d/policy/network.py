@@ -12,7 +12,8 @@ Shapes: ``B`` graphs, ``L`` (padded) nodes, ``F`` base node features, ``d`` the 
 5. Decoder: the query ``[current node, LSTM output]`` attends over the real nodes
    (``nn.MultiheadAttention``).
 6. Pointer: single-head attention logits ``C tanh(q k^T / sqrt(d))`` (``C`` the tanh
-   clip); illegal and padded nodes are set to ``-inf`` before ``log_softmax`` so their
+   clip), plus the optional fixed next-best-view prior (``view_prior``, not in the
+   paper); illegal and padded nodes are set to ``-inf`` before ``log_softmax`` so their
    probability is exactly 0.
 7. Value: an MLP on the decoder output.
 
@@ -78,6 +79,11 @@ class PolicyConfig(Config):
     view_feature: bool = False
     """The network reads the tenth node feature, the unknown-view fraction (its missions
     need ``graph.view_feature``)."""
+    view_prior: float = 0.0
+    """Weight of a fixed next-best-view prior added to the pointer logits: each node's
+    unknown-view fraction over its normalised cost, ``u / (cost / B)`` (:func:`view_prior`;
+    needs ``view_feature``). At budget ``B`` it is the ``rl`` planner's ``view_bonus`` of
+    ``view_prior * B``; 0 (the paper) adds nothing."""
 
     @property
     def n_input_features(self) -> int:
@@ -94,6 +100,14 @@ class PolicyConfig(Config):
         require(self.ff_dim >= 1, "ff_dim must be >= 1")
         require(self.tanh_clip > 0, "tanh_clip must be > 0")
         require(self.ucb_beta >= 0, "ucb_beta must be >= 0")
+        require(
+            math.isfinite(self.view_prior) and self.view_prior >= 0,
+            "view_prior must be a finite number >= 0",
+        )
+        require(
+            self.view_prior == 0 or self.view_feature,
+            "view_prior needs the view feature (policy.view_feature: true)",
+        )
 
 
 class PolicyInput(NamedTuple):
@@ -154,6 +168,15 @@ def augment_features(
     )
 
 
+def view_prior(nodes: torch.Tensor, weight: float) -> torch.Tensor:
+    """``weight`` x each node's unknown-view fraction per normalised cost (``B x L``): the
+    next-best-view score the ``rl`` planner's ``view_bonus`` adds, as a fixed logit term.
+
+    ``nodes`` must carry the view feature (the column after the base features)."""
+    cost = nodes[..., _COL["cost"]].clamp_min(_COST_FLOOR)
+    return weight * nodes[..., N_BASE_FEATURES] / cost
+
+
 def pointer_mask(legal: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """Nodes the pointer may choose: the legal ones; a row with no legal node (only at
     the end of a mission, never sampled from) falls back to the valid ones to stay finite."""
@@ -208,6 +231,8 @@ class AttentionPolicy(nn.Module):
         kp = self.pointer_k(emb)
         scores = (qp @ kp.transpose(1, 2)).squeeze(1) / math.sqrt(cfg.embed_dim)
         logits = cfg.tanh_clip * torch.tanh(scores)
+        if cfg.view_prior:
+            logits = logits + view_prior(x.nodes, cfg.view_prior)
         logits = logits.masked_fill(~pointer_mask(x.legal, x.valid), float("-inf"))
         log_probs = torch.log_softmax(logits, dim=-1)
         value = self.value_head(dec.squeeze(1)).squeeze(-1)
@@ -265,6 +290,8 @@ class PositionPolicy(AttentionPolicy):
         kp = self.pointer_k(nodes)
         scores = torch.einsum("bd,bpyd->bpy", qp, kp).reshape(n_batch, n_nodes)
         logits = cfg.tanh_clip * torch.tanh(scores / math.sqrt(cfg.embed_dim))
+        if cfg.view_prior:
+            logits = logits + view_prior(x.nodes, cfg.view_prior)
         logits = logits.masked_fill(~pointer_mask(x.legal, x.valid), float("-inf"))
         log_probs = torch.log_softmax(logits, dim=-1)
         value = self.value_head(dec.squeeze(1)).squeeze(-1)
