@@ -14,11 +14,14 @@ folders at the end:
   labelled with its ``step_time``, ``rl`` and ``greedy`` as points). A planner whose
   search ends early (converged, or out of candidates) uses less than its ``step_time``.
 
+``--view-bonus W`` adds ``rl`` with ``--planner-option rl.view_bonus=W`` (the
+next-best-view term at decision time) as one more point, folder ``learned-view-bonus/``.
+
 A decision's wall-clock budget is only comparable on an otherwise idle core: run one
 worker per free core (``--workers``) and nothing else beside it.
 
     .venv/bin/python benchmarks/compute_sweep.py --out docs/results/compute-sweep \\
-        [--worlds 5] [--trials 1] [--step-times 0.1,0.3,1,3] [--workers 1]
+        [--worlds 5] [--trials 1] [--step-times 0.1,0.3,1,3] [--workers 1] [--view-bonus W]
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ COLUMNS = (
     "missions",
     "folder",
 )
+VIEW_BONUS_FOLDER = "learned-view-bonus"
+"""Folder of the optional ``rl.view_bonus`` point."""
 _FIGSIZE = (7.0, 4.6)
 _DPI = 130
 
@@ -100,7 +105,10 @@ def _plot(rows: list[dict], path: Path, title: str) -> None:
                 fontsize=7,
                 color=line.get_color(),
             )
-    for name, marker, colour in zip(LEARNED, ("*", "s"), ("black", "grey"), strict=True):
+    points = [*LEARNED, *sorted({r["planner"] for r in rows if r["planner"].startswith("rl (")})]
+    markers = ("*", "s", "P", "X")
+    colours = ("black", "grey", "tab:red", "tab:purple")
+    for name, marker, colour in zip(points, markers, colours, strict=False):
         for r in rows:
             if r["planner"] == name:
                 ax.scatter(
@@ -151,7 +159,10 @@ def main() -> None:
     ap.add_argument("--planners", default=",".join(SEARCH), help="search planners to sweep")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--view-bonus", type=float, default=None, help="add rl with this bonus")
     args = ap.parse_args()
+    if args.view_bonus is not None and not args.view_bonus > 0:
+        ap.error("--view-bonus must be a positive number")
     step_times = [float(t) for t in args.step_times.split(",")]
     search = tuple(args.planners.split(","))
     config = MissionConfig()
@@ -169,13 +180,28 @@ def main() -> None:
         settings.append((args.out / f"step-{t:g}", t, protocol))
     learned = Protocol(LEARNED, "random", args.worlds, args.trials, config.budget, config=config)
     settings.insert(0, (args.out / "learned", None, learned))
+    if args.view_bonus is not None:
+        bonus = Protocol(
+            ("rl",),
+            "random",
+            args.worlds,
+            args.trials,
+            config.budget,
+            config=config,
+            planner_options={"rl": {"view_bonus": args.view_bonus}},
+        )
+        settings.insert(1, (args.out / VIEW_BONUS_FOLDER, None, bonus))
     rows: list[dict] = []
-    for folder, t, protocol in settings:
-        label = "learned planners" if t is None else f"step_time {t:g} s"
+    for folder, step, protocol in settings:
+        label = "learned planners" if step is None else f"step_time {step:g} s"
         print(f"== {label}: {folder}", flush=True)
         protocol.validate_planners()
         run_benchmark(protocol, folder, workers=args.workers, progress=not args.no_progress)
-        rows += _folder_rows(folder, t)
+        found = _folder_rows(folder, step)
+        if folder.name == VIEW_BONUS_FOLDER:
+            for r in found:
+                r["planner"] = f"rl (view_bonus={args.view_bonus:g})"
+        rows += found
     write_csv(args.out / "sweep.csv", COLUMNS, rows)
     write_json(args.out / "sweep.json", rows)
     atomic_write_text(args.out / "sweep.md", _markdown(rows, args.worlds, args.trials))
