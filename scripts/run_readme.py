@@ -4,7 +4,8 @@
 
 The README says which config the run trains, where it stopped (update, interactions),
 the warm start's accuracy, and the commands that resume it and then select and ship it
-(the paper_evidence.sh steps given as the third argument).
+(the steps given as the third argument: of scripts/beyond_evidence.sh for a run whose
+config is under configs/beyond/, else of scripts/paper_evidence.sh).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path, help="the run folder, runs/NAME")
     ap.add_argument("description", help="what the run is, one phrase")
-    ap.add_argument("steps", help="paper_evidence.sh steps that select and ship it")
+    ap.add_argument("steps", help="evidence-script steps that select and ship it")
     args = ap.parse_args()
     run: Path = args.run
     name = run.name
@@ -45,9 +46,11 @@ def main() -> None:
             f", `imitation.csv` (the warm start: {accuracy:.0%} accuracy on the greedy "
             "demonstrations)"
         )
+    config = config_of(name, root)
+    script = "beyond_evidence.sh" if config.startswith("configs/beyond/") else "paper_evidence.sh"
     text = f"""# Resumable training state: `{name}`
 
-The run of `{config_of(name, root)}` ({args.description}), stopped with SIGTERM after
+The run of `{config}` ({args.description}), stopped with SIGTERM after
 update {last["update"]} ({int(last["env_steps"]):,} PPO environment interactions): its
 checkpoint, exact config, `metrics.csv`{warm}, curve and every policy snapshot so far
 (the selection scores them all). TensorBoard files are left out.
@@ -57,7 +60,7 @@ Continue, then select and ship:
 ```bash
 mkdir -p runs && cp -r models/{name}-run runs/{name}
 bash scripts/train_queue.sh {name}                 # resumes with the run's own config.yaml
-bash scripts/paper_evidence.sh {args.steps}
+bash scripts/{script} {args.steps}
 ```
 """
     (run / "README.md").write_text(text)
