@@ -107,3 +107,17 @@ def test_missions_with_the_bonus_stay_safe_and_reproducible(test_world: World) -
     assert m.budget_used <= m.budget + 1e-9
     assert [r["x"] for r in results[0].trajectory] == [r["x"] for r in results[1].trajectory]
     assert m.targets_found == results[1].mission.targets_found
+
+
+def test_a_view_feature_policy_scores_with_the_missions_own_view(test_world: World) -> None:
+    """With the view node feature the bonus reuses ``Mission.graph_view``: the decision is
+    the same as with each node's view computed afresh."""
+    planner = _planner(model="dynamic-k20-view-prior-finetune", view_bonus=2.0)
+    config = planner.mission_config(MissionConfig(budget=4.0))
+    mission = Mission(test_world, config, seed=4)
+    planner.reset(mission, np.random.default_rng(0))
+    assert mission.graph_view is not None
+    log_probs, view = _scores(planner, mission)
+    node = planner.plan(mission)
+    total = log_probs + 2.0 * view * mission.takes_photo(mission.graph.poses[: view.shape[0]])
+    assert total[node] == pytest.approx(total.max())

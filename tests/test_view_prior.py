@@ -23,6 +23,7 @@ from training_configs import SMALL_NET, tiny_mission_config
 
 BUDGET = 10.0
 BONUS = 1.0
+COST_FLOOR = 1e-3  # the network's floor under a node's normalised cost
 
 
 def _view_mission(world: World, view_feature: bool) -> Mission:
@@ -98,3 +99,43 @@ def test_ppo_trains_a_policy_with_the_prior(tmp_path: Path) -> None:
     assert trainer.update_count == 1
     assert trainer.policy.config.view_prior == pytest.approx(0.1)
     assert all(torch.isfinite(p).all() for p in trainer.policy.parameters())
+
+
+def test_training_the_prior_under_the_papers_photo_schedule_is_refused() -> None:
+    config = tiny_mission_config()
+    mission = config.mission
+    with pytest.raises(ConfigError, match=r"view_prior needs mission\.arrival_shot"):
+        config.replace(
+            policy=dataclasses.replace(config.policy, view_feature=True, view_prior=0.1),
+            mission=dataclasses.replace(
+                mission,
+                arrival_shot=False,
+                graph=dataclasses.replace(mission.graph, view_feature=True),
+            ),
+        )
+
+
+def test_rl_takes_the_prior_back_from_moves_without_a_photo(test_world: World) -> None:
+    """Under the paper's schedule a turn in place takes no photo: the prior network's
+    decision is the best of its log-probabilities less the prior on such moves."""
+    planner = make_planner("rl", {"model": "dynamic-k20-view-prior-finetune"})
+    assert isinstance(planner, RLPlanner)
+    config = planner.mission_config(MissionConfig(budget=BUDGET, arrival_shot=False))
+    mission = Mission(test_world, config, seed=4)
+    planner.reset(mission, np.random.default_rng(0))
+    x = policy_input(observe(mission), *planner.policy.initial_state())
+    with torch.no_grad():
+        log_probs = planner.policy(x).log_probs[0].double().numpy()
+    g = mission.graph
+    n = log_probs.shape[0]
+    assert mission.graph_view is not None
+    photo = mission.takes_photo(g.poses[:n])
+    turns = g.legal[:n] & ~photo
+    assert turns.any()
+    assert (mission.graph_view[:n][turns] > 0).any()  # there is a prior to take back
+    per_cost = mission.graph_view[:n] / np.maximum(g.cost[:n] / BUDGET, COST_FLOOR)
+    prior = planner.policy.config.view_prior * per_cost
+    want = np.where(photo, log_probs, log_probs - prior)
+    node = planner.plan(mission)
+    assert want[node] == pytest.approx(want[g.legal[:n]].max(), abs=1e-5)
+    assert node != int(np.argmax(log_probs))  # here the network alone would turn in place

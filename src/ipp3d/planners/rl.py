@@ -13,7 +13,7 @@ import dataclasses
 import functools
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 from ipp3d.planners.lookahead import PolicyLookahead
 from ipp3d.planners.search import DEFAULT_INFO_WEIGHT, MIN_COST
 from ipp3d.shipped import SHIPPED_POLICY, shipped_models, shipped_policy_path
+
+if TYPE_CHECKING:
+    from ipp3d.policy.network import PolicyInput
 
 
 def resolve_checkpoint(checkpoint: str | None, model: str = SHIPPED_POLICY) -> Path:
@@ -184,14 +187,29 @@ class RLPlanner(Planner):
 
         from ipp3d.policy.inputs import observe, policy_input
 
+        x = policy_input(observe(mission), *self._state)
         with torch.no_grad():
-            out = self.policy(policy_input(observe(mission), *self._state))
+            out = self.policy(x)
         self._state = (out.h, out.c)
         if self.lookahead is not None:
             return self.lookahead.decide(mission, out.log_probs, self._state, self.rng)
         if self._view is not None:
             return self._with_view_bonus(mission, out.log_probs[0].numpy())
+        if self.policy.config.view_prior and not mission.config.arrival_shot:
+            return self._without_photoless_prior(mission, x, out.log_probs[0].numpy())
         return int(torch.argmax(out.log_probs[0]))
+
+    def _without_photoless_prior(
+        self, mission: Mission, x: PolicyInput, log_probs: np.ndarray
+    ) -> int:
+        """The decision of a ``view_prior`` policy under the paper's photo schedule: the
+        network adds the prior to every node, this takes it back from the moves that take
+        no photo (they reveal nothing)."""
+        from ipp3d.policy.network import view_prior
+
+        prior = view_prior(x.nodes, self.policy.config.view_prior)[0].numpy()
+        photo = mission.takes_photo(mission.graph.poses[: log_probs.shape[0]])
+        return int(np.argmax(np.where(photo, log_probs, log_probs - prior)))
 
     def _with_view_bonus(self, mission: Mission, log_probs: np.ndarray) -> int:
         """The legal node of highest log-probability plus ``view_bonus`` x its unknown
@@ -200,8 +218,11 @@ class RLPlanner(Planner):
         g = mission.graph
         n = log_probs.shape[0]
         poses, valid = g.poses[:n], g.valid[:n]
-        bonus = np.zeros(n)
-        bonus[valid] = self._view.unknown_fraction(mission.belief.labels, poses[valid])
+        if mission.graph_view is not None:  # the node feature, already computed this step
+            bonus = mission.graph_view[:n].copy()
+        else:
+            bonus = np.zeros(n)
+            bonus[valid] = self._view.unknown_fraction(mission.belief.labels, poses[valid])
         bonus *= mission.takes_photo(poses)  # a move without a photo reveals nothing
         bonus /= np.maximum(g.cost[:n], MIN_COST)
         return int(np.argmax(log_probs + self.config.view_bonus * bonus))

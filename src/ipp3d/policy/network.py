@@ -83,7 +83,9 @@ class PolicyConfig(Config):
     """Weight of a fixed next-best-view prior added to the pointer logits: each node's
     unknown-view fraction over its normalised cost, ``u / (cost / B)`` (:func:`view_prior`;
     needs ``view_feature``). At budget ``B`` it is the ``rl`` planner's ``view_bonus`` of
-    ``view_prior * B``; 0 (the paper) adds nothing."""
+    ``view_prior * B``; 0 (the paper) adds nothing. The prior scores every node, so it
+    is trained only with ``arrival_shot`` (every move takes a photo); under the paper's
+    photo schedule the ``rl`` planner takes it back from the moves without a photo."""
 
     @property
     def n_input_features(self) -> int:

@@ -182,6 +182,11 @@ class TrainConfig(Config):
             "policy.view_feature and mission.graph.view_feature must agree (the network's "
             "input width is the graph's node features)",
         )
+        require(
+            self.policy.view_prior == 0 or self.mission.arrival_shot,
+            "policy.view_prior needs mission.arrival_shot: true (the prior scores every "
+            "node's view; under the paper's photo schedule a short move takes no photo)",
+        )
         n_yaws = len(self.mission.graph.yaws)
         require(
             self.policy.tokens != "position" or self.policy.n_yaws == n_yaws,
