@@ -10,7 +10,8 @@ Flies each planner on the main protocol's test worlds (the benchmark's seeds: wo
 - the share of steps whose dynamic graph holds all K sampled positions.
 
     .venv/bin/python benchmarks/behaviour.py --planners rl,greedy,random --worlds 25 \\
-        --trials 4 [--set sensor.occlusion=false] [--json out.json]
+        --trials 4 [--set sensor.occlusion=false] [--planner-option rl.model=NAME] \\
+        [--json out.json]
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 from tqdm import tqdm
 
+from ipp3d.cli.benchmark_cmd import parse_planner_options
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
@@ -58,8 +60,16 @@ class _Recorder:
         self._last = (position.copy(), found)
 
 
-def measure(planner_name: str, config: MissionConfig, worlds: int, trials: int, seed0: int):
-    """The behaviour figures of one planner over ``worlds`` x ``trials`` missions."""
+def measure(
+    planner_name: str,
+    config: MissionConfig,
+    worlds: int,
+    trials: int,
+    seed0: int,
+    options: dict | None = None,
+):
+    """The behaviour figures of one planner (with ``options``) over ``worlds`` x ``trials``
+    missions."""
     turn = targets = targets_on_turns = steps = 0
     altitude: list[float] = []
     target_z: list[float] = []
@@ -72,7 +82,11 @@ def measure(planner_name: str, config: MissionConfig, worlds: int, trials: int, 
         for t in range(trials):
             rec = _Recorder()
             result = run_mission(
-                world, make_planner(planner_name), config, seed=(seed0 + w, t), on_step=rec
+                world,
+                make_planner(planner_name, options),
+                config,
+                seed=(seed0 + w, t),
+                on_step=rec,
             )
             turns = np.asarray(rec.turn, dtype=bool)
             new = np.asarray(rec.new_targets)
@@ -107,11 +121,19 @@ def main() -> None:
     ap.add_argument("--seed0", type=int, default=TEST_SEED0)
     ap.add_argument("--budget", type=float, default=10.0)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument(
+        "--planner-option",
+        action="append",
+        default=[],
+        metavar="PLANNER.KEY=VALUE",
+        help="a planner option, e.g. rl.model=dynamic-k20 (repeatable)",
+    )
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args()
     config = MissionConfig(budget=args.budget).with_overrides(args.overrides)
+    options = parse_planner_options(args.planner_option)
     rows = [
-        measure(name, config, args.worlds, args.trials, args.seed0)
+        measure(name, config, args.worlds, args.trials, args.seed0, options.get(name))
         for name in args.planners.split(",")
     ]
     cols = list(rows[0])

@@ -14,8 +14,11 @@ folders at the end:
   labelled with its ``step_time``, ``rl`` and ``greedy`` as points). A planner whose
   search ends early (converged, or out of candidates) uses less than its ``step_time``.
 
-``--view-bonus W`` adds ``rl`` with ``--planner-option rl.view_bonus=W`` (the
-next-best-view term at decision time) as one more point, folder ``learned-view-bonus/``.
+The learned points are the paper-faithful policy (``rl`` with ``model=dynamic-k20``,
+folder ``learned/`` beside ``greedy``) and the default ``rl`` (its shipped fine-tuned
+policy, folder ``learned-default/``); ``--view-bonus W`` adds the paper-faithful policy
+with ``--planner-option rl.view_bonus=W`` (the next-best-view term at decision time),
+folder ``learned-view-bonus/``. Points are labelled with the options their folder records.
 
 A decision's wall-clock budget is only comparable on an otherwise idle core: run one
 worker per free core (``--workers``) and nothing else beside it.
@@ -34,10 +37,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ipp3d.evaluation.benchmark import run_benchmark
 from ipp3d.evaluation.folder import Protocol, read_folder
-from ipp3d.evaluation.report import summarise
+from ipp3d.evaluation.report import planner_label, summarise
 from ipp3d.io import atomic_write_bytes, atomic_write_text, write_csv, write_json
 from ipp3d.mission import MissionConfig
 from ipp3d.seeding import TEST_SEED0
+from ipp3d.shipped import PAPER_POLICY
 
 SEARCH = ("rig-tree", "mcts", "cmaes")
 """The anytime search planners swept over ``step_time``."""
@@ -55,6 +59,8 @@ COLUMNS = (
 )
 VIEW_BONUS_FOLDER = "learned-view-bonus"
 """Folder of the optional ``rl.view_bonus`` point."""
+DEFAULT_FOLDER = "learned-default"
+"""Folder of the default ``rl`` (its shipped policy) point."""
 _FIGSIZE = (7.0, 4.6)
 _DPI = 130
 
@@ -66,9 +72,10 @@ def _folder_rows(folder: Path, step_time: float | None) -> list[dict]:
     for name, s in summarise(rows, planners).items():
         if not s["missions"]:
             continue
+        label = name if step_time is not None else planner_label(name, protocol["planners"][name])
         out.append(
             {
-                "planner": name,
+                "planner": label,
                 "step_time": step_time if step_time is not None else "",
                 "replan_s_mean": round(s["replan_ms_mean"] / 1000.0, 5),
                 "discovered_pct_mean": s["discovered_pct_mean"],
@@ -105,9 +112,9 @@ def _plot(rows: list[dict], path: Path, title: str) -> None:
                 fontsize=7,
                 color=line.get_color(),
             )
-    points = [*LEARNED, *sorted({r["planner"] for r in rows if r["planner"].startswith("rl (")})]
-    markers = ("*", "s", "P", "X")
-    colours = ("black", "grey", "tab:red", "tab:purple")
+    points = sorted({r["planner"] for r in rows if r["step_time"] == ""})
+    markers = ("s", "*", "P", "X", "D")
+    colours = ("grey", "black", "tab:red", "tab:purple", "tab:brown")
     for name, marker, colour in zip(points, markers, colours, strict=False):
         for r in rows:
             if r["planner"] == name:
@@ -178,8 +185,20 @@ def main() -> None:
             planner_options={name: {"step_time": t} for name in search},
         )
         settings.append((args.out / f"step-{t:g}", t, protocol))
-    learned = Protocol(LEARNED, "random", args.worlds, args.trials, config.budget, config=config)
-    settings.insert(0, (args.out / "learned", None, learned))
+    learned = Protocol(
+        LEARNED,
+        "random",
+        args.worlds,
+        args.trials,
+        config.budget,
+        config=config,
+        planner_options={"rl": {"model": PAPER_POLICY}},
+    )
+    default = Protocol(("rl",), "random", args.worlds, args.trials, config.budget, config=config)
+    settings[:0] = [
+        (args.out / "learned", None, learned),
+        (args.out / DEFAULT_FOLDER, None, default),
+    ]
     if args.view_bonus is not None:
         bonus = Protocol(
             ("rl",),
@@ -188,20 +207,16 @@ def main() -> None:
             args.trials,
             config.budget,
             config=config,
-            planner_options={"rl": {"view_bonus": args.view_bonus}},
+            planner_options={"rl": {"model": PAPER_POLICY, "view_bonus": args.view_bonus}},
         )
-        settings.insert(1, (args.out / VIEW_BONUS_FOLDER, None, bonus))
+        settings.insert(2, (args.out / VIEW_BONUS_FOLDER, None, bonus))
     rows: list[dict] = []
     for folder, step, protocol in settings:
         label = "learned planners" if step is None else f"step_time {step:g} s"
         print(f"== {label}: {folder}", flush=True)
         protocol.validate_planners()
         run_benchmark(protocol, folder, workers=args.workers, progress=not args.no_progress)
-        found = _folder_rows(folder, step)
-        if folder.name == VIEW_BONUS_FOLDER:
-            for r in found:
-                r["planner"] = f"rl (view_bonus={args.view_bonus:g})"
-        rows += found
+        rows += _folder_rows(folder, step)
     write_csv(args.out / "sweep.csv", COLUMNS, rows)
     write_json(args.out / "sweep.json", rows)
     atomic_write_text(args.out / "sweep.md", _markdown(rows, args.worlds, args.trials))

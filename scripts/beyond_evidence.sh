@@ -36,7 +36,8 @@ VALB=(--seed0 2010 --worlds 20 --trials 1 --budget 10)
 who_of() {  # the planner arguments of WHO
   case "$1" in
     oracle | greedy) echo "--planners $1" ;;
-    view-bonus-*) echo "--planners rl --planner-option rl.view_bonus=${1#view-bonus-}" ;;
+    view-bonus-*)  # the paper-faithful policy with the bonus
+      echo "--planners rl --planner-option rl.model=dynamic-k20 --planner-option rl.view_bonus=${1#view-bonus-}" ;;
     *) echo "--planners rl --planner-option rl.model=$1" ;;
   esac
 }

@@ -91,7 +91,8 @@ for step in "$@"; do
         --workers "$workers" --out docs/results/table1-catnipp/ts
       ;;
     paper-baselines)
-      $ipp3d benchmark --planners random,greedy,rl --config configs/paper-setting.yaml \
+      $ipp3d benchmark --planners random,greedy,rl --planner-option rl.model=dynamic-k20 \
+        --config configs/paper-setting.yaml \
         "${MAIN[@]}" --workers "$workers" --out docs/results/paper-setting/baselines
       ;;
     paper-search)

@@ -43,12 +43,12 @@ fi
 if wanted rl-main; then
   folder docs/rl/main
   $ipp3d benchmark --planners rl,greedy,random --worlds 25 --trials 20 --budget 10 \
-    --out docs/rl/main
+    --planner-option rl.model=dynamic-k20 --out docs/rl/main
 fi
 if wanted no-occlusion; then
   folder docs/results/main-no-occlusion
   $ipp3d benchmark --planners random,greedy,rl --worlds 25 --trials 20 --budget 10 \
-    --set sensor.occlusion=false --out docs/results/main-no-occlusion
+    --planner-option rl.model=dynamic-k20 --set sensor.occlusion=false --out docs/results/main-no-occlusion
 fi
 if wanted table1-search; then
   folder docs/results/table1-search
@@ -60,14 +60,17 @@ if wanted table1-search; then
 fi
 if wanted realistic; then
   folder docs/results/realistic-orchard
-  $ipp3d benchmark --planners rl,random,oracle --scenario realistic-orchard --worlds 1 \
+  $ipp3d benchmark --planners rl,random,oracle --planner-option rl.model=dynamic-k20 \
+    --scenario realistic-orchard --worlds 1 \
     --seed0 0 --trials 10 --budget 7.5 --out docs/results/realistic-orchard
 fi
 if wanted behaviour; then
   mkdir -p docs/results/behaviour
   .venv/bin/python benchmarks/behaviour.py --planners rl,greedy,random --worlds 25 --trials 4 \
+    --planner-option rl.model=dynamic-k20 \
     --json docs/results/behaviour/occlusion.json | tee docs/results/behaviour/occlusion.md
   .venv/bin/python benchmarks/behaviour.py --planners rl,greedy,random --worlds 25 --trials 4 \
+    --planner-option rl.model=dynamic-k20 \
     --set sensor.occlusion=false --json docs/results/behaviour/no-occlusion.json \
     | tee docs/results/behaviour/no-occlusion.md
 fi

@@ -19,6 +19,7 @@ from ipp3d.errors import ConfigError, OutputError
 from ipp3d.evaluation.folder import (
     LOCK_FILE,
     MISSION_COLUMNS,
+    Protocol,
     curve_grid,
     folder_lock,
     read_missions,
@@ -26,6 +27,7 @@ from ipp3d.evaluation.folder import (
 from ipp3d.mission import mission
 from ipp3d.planners.base import Planner, register, unregister
 from ipp3d.ray_connect import connect_ray, split_host_port
+from ipp3d.shipped import PAPER_POLICY, SHIPPED_POLICY
 
 BUDGET = 0.6
 RAY_FAIL_S = 20.0
@@ -257,3 +259,29 @@ def test_a_folder_recorded_before_new_config_fields_still_resumes(
     err = capsys.readouterr().err
     assert "protocol.json: recorded mission config not readable" in err
     assert "from_the_future" in err
+
+
+def test_rl_folders_record_the_model_and_read_older_ones_as_the_papers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The default model of rl changed: a folder records the model rl loads, and an rl
+    recorded without one (older folders) ran the paper-faithful policy."""
+    plain = Protocol(("rl",), "random", 1, 1, BUDGET).fingerprint()["planners"]["rl"]
+    assert plain == {"model": SHIPPED_POLICY}
+    given = {"checkpoint": "runs/x/checkpoint"}
+    with_file = Protocol(("rl",), "random", 1, 1, BUDGET, planner_options={"rl": given})
+    assert with_file.fingerprint()["planners"]["rl"] == given  # a file names no model
+
+    out = tmp_path / "bench"
+    pin = ("--planner-option", f"rl.model={PAPER_POLICY}")
+    assert main(bench_argv(out, *pin, planners="rl", trials=1)) == 0
+    proto_path = out / "protocol.json"
+    proto = json.loads(proto_path.read_text())
+    assert proto["planners"]["rl"] == {"model": PAPER_POLICY}
+    proto["planners"]["rl"] = {}  # as an older version recorded it
+    proto_path.write_text(json.dumps(proto))
+    assert main(bench_argv(out, *pin, planners="rl", trials=2)) == 0  # the same setting
+    assert len(read_rows(out / "missions.csv")) == 2
+    capsys.readouterr()
+    assert main(bench_argv(out, planners="rl", trials=2)) == 2  # today's default is not
+    assert "rl options differ" in capsys.readouterr().err

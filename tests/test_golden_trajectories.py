@@ -3,8 +3,9 @@
 Search planners run on a fixed iteration limit with a step time no decision can reach,
 so the clock never matters and a run is a pure function of the seeds. A trajectory is
 recorded as the pose after every step rounded to ``ROUND_DIGITS`` decimals plus the
-targets found so far; the files in ``tests/golden/`` hold one planner each, so a change
-that is meant to alter one planner's flight replaces exactly that planner's file.
+targets found so far; the files in ``tests/golden/`` hold one planner setting each
+(``rl`` is the paper-faithful policy, ``rl-default`` the planner's default one), so a
+change that is meant to alter one planner's flight replaces exactly that file.
 
 Regenerate a planner's goldens (only when its behaviour is meant to change) with::
 
@@ -41,16 +42,18 @@ ROUND_DIGITS = 9
 """Poses are compared after rounding to 1e-9 (float noise below that is not behaviour)."""
 HUGE_STEP_TIME = 1e6
 """A per-decision compute budget no test decision reaches: the iteration limit decides."""
-PLANNER_OPTIONS: dict[str, dict[str, Any]] = {
-    "random": {},
-    "greedy": {},
-    "rig-tree": {"max_iterations": 30, "step_time": HUGE_STEP_TIME},
-    "mcts": {"max_iterations": 30, "step_time": HUGE_STEP_TIME},
-    "cmaes": {"max_iterations": 4, "step_time": HUGE_STEP_TIME},
-    "oracle": {"improve_time": HUGE_STEP_TIME},
-    "rl": {},
+PLANNER_OPTIONS: dict[str, tuple[str, dict[str, Any]]] = {
+    "random": ("random", {}),
+    "greedy": ("greedy", {}),
+    "rig-tree": ("rig-tree", {"max_iterations": 30, "step_time": HUGE_STEP_TIME}),
+    "mcts": ("mcts", {"max_iterations": 30, "step_time": HUGE_STEP_TIME}),
+    "cmaes": ("cmaes", {"max_iterations": 4, "step_time": HUGE_STEP_TIME}),
+    "oracle": ("oracle", {"improve_time": HUGE_STEP_TIME}),
+    "rl": ("rl", {"model": "dynamic-k20"}),
+    "rl-default": ("rl", {}),
 }
-"""Every golden planner with the options that make its search a fixed amount of work."""
+"""Every golden (file name: planner, options), with the options that make a search a
+fixed amount of work."""
 WORLDS: dict[str, tuple[int, OrchardConfig | None, float]] = {
     "orchard-1000": (1000, None, 1.5),
     "orchard-1001": (1001, None, 1.5),
@@ -66,10 +69,10 @@ def _world(name: str) -> World:
     return World(random_orchard(seed, config) if config is not None else random_orchard(seed))
 
 
-def fly(planner_name: str, world_name: str) -> dict[str, Any]:
-    """The recorded flight of ``planner_name`` on world ``world_name``."""
+def fly(golden_name: str, world_name: str) -> dict[str, Any]:
+    """The recorded flight of the golden ``golden_name`` on world ``world_name``."""
     budget = WORLDS[world_name][2]
-    planner = make_planner(planner_name, PLANNER_OPTIONS[planner_name])
+    planner = make_planner(*PLANNER_OPTIONS[golden_name])
     result = run_mission(
         _world(world_name), planner, MissionConfig(budget=budget), seed=MISSION_SEED
     )

@@ -12,6 +12,7 @@ from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission import Mission, MissionConfig
 from ipp3d.planners import make_planner
 from ipp3d.planners.rl import RLPlanner
+from ipp3d.shipped import PAPER_POLICY
 from ipp3d.world import World
 
 
@@ -39,7 +40,8 @@ def test_predict_after_equals_observing_the_branch_at_its_mean(n_real: int) -> N
 
 
 def _planner(**options: object) -> RLPlanner:
-    planner = make_planner("rl", options)
+    """rl with ``options`` on the paper-faithful policy unless they name another model."""
+    planner = make_planner("rl", {"model": PAPER_POLICY, **options})
     assert isinstance(planner, RLPlanner)
     return planner
 

@@ -16,11 +16,13 @@ from ipp3d.planners import make_planner
 from ipp3d.planners.rl import RLPlanner
 from ipp3d.planners.search import MIN_COST
 from ipp3d.policy.inputs import observe, policy_input
+from ipp3d.shipped import PAPER_POLICY
 from ipp3d.world import World
 
 
 def _planner(**options: object) -> RLPlanner:
-    planner = make_planner("rl", options)
+    """rl with ``options`` on the paper-faithful policy unless they name another model."""
+    planner = make_planner("rl", {"model": PAPER_POLICY, **options})
     assert isinstance(planner, RLPlanner)
     return planner
 

@@ -47,7 +47,7 @@ def test_the_prior_on_the_widened_shipped_policy_is_rls_view_bonus(test_world: W
         got = network(policy_input(observe(with_view), *network.initial_state())).log_probs[0]
 
     plain = _view_mission(test_world, False)
-    planner = make_planner("rl", {"view_bonus": BONUS})
+    planner = make_planner("rl", {"model": "dynamic-k20", "view_bonus": BONUS})
     assert isinstance(planner, RLPlanner)
     planner.reset(plain, np.random.default_rng(0))
     with torch.no_grad():

@@ -11,8 +11,12 @@ from pathlib import Path
 
 POLICY_FILE = "policy.safetensors"
 """File name of a policy's weights (in a model folder, a run folder or a checkpoint)."""
-SHIPPED_POLICY = "dynamic-k20"
-"""Folder name of the default policy under ``ipp3d/models``."""
+SHIPPED_POLICY = "dynamic-k20-view-prior-finetune"
+"""Folder name of the default policy of the ``rl`` planner under ``ipp3d/models``."""
+PAPER_POLICY = "dynamic-k20"
+"""The paper-faithful policy (the paper's recipe on the dynamic graph with K = 20), the
+default of ``rl`` before the fine-tuned :data:`SHIPPED_POLICY` replaced it; the tables
+of the paper's evidence name it explicitly."""
 
 
 def shipped_policy_path(name: str = SHIPPED_POLICY) -> Path:

@@ -33,7 +33,7 @@ from ipp3d.errors import ConfigError
 from ipp3d.io import LOCK_FILE as LOCK_FILE
 from ipp3d.io import atomic_write_text, exclusive_folder
 from ipp3d.mission.config import MissionConfig
-from ipp3d.planners.base import make_planner, planner_class
+from ipp3d.planners.base import make_planner, planner_class, recorded_options
 from ipp3d.seeding import TEST_SEED0
 
 CURVE_STEP = 0.25
@@ -133,8 +133,13 @@ class Protocol:
             "budget": self.budget,
             "seed0": self.seed0,
             "config": self.config.replace(budget=self.budget).to_dict(),
-            "planners": {name: dict(self.planner_options.get(name, {})) for name in self.planners},
+            "planners": {name: self.recorded_options(name) for name in self.planners},
         }
+
+    def recorded_options(self, name: str) -> dict[str, Any]:
+        """Planner ``name``'s options as the folder records them and its missions run
+        (:func:`~ipp3d.planners.base.recorded_options`: given ones plus changed defaults)."""
+        return recorded_options(name, self.planner_options.get(name, {}))
 
     def specs(self) -> Iterator[MissionSpec]:
         """All missions, world-major so early results cover every planner."""
@@ -149,7 +154,7 @@ class Protocol:
                         self.scenario,
                         self.budget,
                         cfg,
-                        dict(self.planner_options.get(name, {})),
+                        self.recorded_options(name),
                     )
 
     def curve_grid(self) -> np.ndarray:
@@ -179,10 +184,12 @@ def canonical_config(stored: Any, path: Path) -> dict[str, Any]:
 
 def read_protocol_file(path: Path) -> dict[str, Any]:
     """A folder's ``protocol.json``, checked for the fields every benchmark records; its
-    mission config in today's form (:func:`canonical_config`)."""
+    mission config and planner options in today's form (:func:`canonical_config`,
+    :func:`~ipp3d.planners.base.recorded_options`)."""
     try:
         stored = json.loads(path.read_text())
-        dict(stored["planners"])
+        if not all(isinstance(o, dict) for o in dict(stored["planners"]).values()):
+            raise TypeError("planner options are not mappings")
         missing = [k for k in SHARED_FIELDS if k not in stored]
         if not missing:
             float(stored["budget"])
@@ -191,6 +198,10 @@ def read_protocol_file(path: Path) -> dict[str, Any]:
     if missing:
         raise ConfigError(f"{path}: corrupt protocol file (no {', '.join(missing)})")
     stored["config"] = canonical_config(stored["config"], path)
+    stored["planners"] = {
+        name: recorded_options(name, options, stored=True)
+        for name, options in stored["planners"].items()
+    }
     return stored
 
 

@@ -36,6 +36,16 @@ Clock = Callable[[], float]
 class PlannerConfig(Config):
     """Options shared by all planners (subclasses add their own)."""
 
+    @classmethod
+    def recorded_options(cls, options: dict[str, Any], *, stored: bool = False) -> dict[str, Any]:
+        """The options a benchmark folder records for ``options`` (given as on the command
+        line): the given ones, plus any option whose default has changed between versions,
+        so that a folder never mixes missions flown with two defaults. ``stored`` reads a
+        folder's record: an option a folder from before the change left out takes the
+        value those missions ran with. Planners whose defaults never changed record the
+        given options as they are."""
+        return dict(options)
+
 
 @dataclasses.dataclass(frozen=True)
 class SearchConfig(PlannerConfig):
@@ -154,6 +164,15 @@ def planner_class(name: str) -> type[Planner]:
     except KeyError:
         known = ", ".join(available_planners())
         raise ConfigError(f"unknown planner {name!r} (available: {known})") from None
+
+
+def recorded_options(name: str, options: dict[str, Any], *, stored: bool = False) -> dict[str, Any]:
+    """What a benchmark folder records for planner ``name`` run with ``options``
+    (:meth:`PlannerConfig.recorded_options`); a name no longer registered keeps its record."""
+    cls = _REGISTRY.get(name)
+    if cls is None:
+        return dict(options)
+    return cls.config_class.recorded_options(options, stored=stored)
 
 
 def make_planner(name: str, options: dict[str, Any] | None = None) -> Planner:

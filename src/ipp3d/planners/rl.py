@@ -25,7 +25,7 @@ from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 from ipp3d.planners.lookahead import PolicyLookahead
 from ipp3d.planners.search import DEFAULT_INFO_WEIGHT, MIN_COST
-from ipp3d.shipped import SHIPPED_POLICY, shipped_models, shipped_policy_path
+from ipp3d.shipped import PAPER_POLICY, SHIPPED_POLICY, shipped_models, shipped_policy_path
 
 if TYPE_CHECKING:
     from ipp3d.policy.network import PolicyInput
@@ -67,7 +67,8 @@ class RLConfig(PlannerConfig):
     """Which policy to load and how to run it."""
 
     model: str = SHIPPED_POLICY
-    """Shipped policy to load by name (a folder of ``ipp3d/models``, e.g. ``dynamic-k20``)."""
+    """Shipped policy to load by name (a folder of ``ipp3d/models``). The default is the
+    view-prior fine-tuned policy; ``dynamic-k20`` is the paper-faithful one."""
     checkpoint: str | None = None
     """Policy weights (file or run folder) instead of a shipped ``model``."""
     threads: int = 1
@@ -89,6 +90,16 @@ class RLConfig(PlannerConfig):
     unknown view fraction (:class:`~ipp3d.graph.view.ViewVolume`) per unit of its cost,
     0 for a move that takes no photo; the decision is the legal node of highest sum.
     0 takes the policy's most probable node alone (the paper)."""
+
+    @classmethod
+    def recorded_options(cls, options: dict[str, Any], *, stored: bool = False) -> dict[str, Any]:
+        """``options`` with the ``model`` they load when no ``checkpoint`` is given: the
+        default model changed (:data:`~ipp3d.shipped.PAPER_POLICY` before), so a folder
+        records it; a recorded rl without one is from before and ran the paper's policy."""
+        out = dict(options)
+        if out.get("checkpoint") is None and "model" not in out:
+            out["model"] = PAPER_POLICY if stored else SHIPPED_POLICY
+        return out
 
     def __post_init__(self) -> None:
         require(self.threads >= 1, "threads must be >= 1")
