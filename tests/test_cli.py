@@ -10,6 +10,7 @@ import pytest
 
 from ipp3d.cli.main import main
 from ipp3d.evaluation.runner import TRAJECTORY_COLUMNS
+from ipp3d.shipped import PAPER_POLICY, SHIPPED_POLICY
 
 SUMMARY_KEYS = {
     "planner", "scenario", "seed", "budget", "budget_used", "targets_total", "targets_found",
@@ -147,3 +148,20 @@ def test_mission_errors_exit_2_one_line_nothing_written(
     assert message in err
     assert len(err.splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "model"),
+    [([], SHIPPED_POLICY), (["--planner-option", f"model={PAPER_POLICY}"], PAPER_POLICY)],
+)
+def test_an_rl_mission_records_the_policy_it_flew(
+    tmp_path: Path, extra: list[str], model: str
+) -> None:
+    out = tmp_path / "out"
+    code = run_cli(["mission", "--planner", "rl", "--seed", "0", "--budget", "1",
+                    "--out", str(out), *extra])  # fmt: skip
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["planner_options"] == {"model": model}
+    assert summary["collisions"] == 0
+    assert summary["targets_found"] > 0

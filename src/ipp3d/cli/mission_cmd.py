@@ -32,6 +32,7 @@ from ipp3d.io import (
 )
 from ipp3d.mission.mission import Mission
 from ipp3d.planners import available_planners, make_planner
+from ipp3d.planners.base import recorded_options
 from ipp3d.world.world import World
 
 
@@ -140,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
 
     summary = result.summary(planner=args.planner, scenario=scenario_label, seed=args.seed)
+    summary["planner_options"] = recorded_options(args.planner, options)  # rl: its model
     config = result.mission.config  # as flown (a global-graph planner switches the graph)
     summary["graph"] = config.graph.kind
     summary["sensor"] = config.sensor.model
