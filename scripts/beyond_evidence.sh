@@ -17,7 +17,7 @@
 #   test:WHO      the main protocol (25 test worlds x 20 trials) and the three unseen
 #                 families (10 test worlds x 2 trials), as in docs/results.md
 # WHO is a shipped model NAME (rl with that model), oracle or greedy, or view-bonus-W (rl
-# with the shipped policy and --planner-option rl.view_bonus=W).
+# with the paper-faithful dynamic-k20 and --planner-option rl.view_bonus=W).
 # Test worlds are used only by test:, for a setting already chosen on the validation worlds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
