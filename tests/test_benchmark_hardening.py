@@ -25,7 +25,7 @@ from ipp3d.evaluation.folder import (
     read_missions,
 )
 from ipp3d.mission import mission
-from ipp3d.planners.base import Planner, register, unregister
+from ipp3d.planners.base import Planner, recorded_options, register, unregister
 from ipp3d.ray_connect import connect_ray, split_host_port
 from ipp3d.shipped import PAPER_POLICY, SHIPPED_POLICY
 
@@ -271,6 +271,9 @@ def test_rl_folders_record_the_model_and_read_older_ones_as_the_papers(
     given = {"checkpoint": "runs/x/checkpoint"}
     with_file = Protocol(("rl",), "random", 1, 1, BUDGET, planner_options={"rl": given})
     assert with_file.fingerprint()["planners"]["rl"] == given  # a file names no model
+    for name in ("catnipp-g", "catnipp-ts"):  # their default model never changed
+        assert recorded_options(name, {}) == {}
+        assert recorded_options(name, {}, stored=True) == {}
 
     out = tmp_path / "bench"
     pin = ("--planner-option", f"rl.model={PAPER_POLICY}")

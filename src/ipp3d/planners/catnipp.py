@@ -19,6 +19,7 @@ is; or ``checkpoint``).
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 
@@ -45,6 +46,7 @@ class CatnippConfig(RLConfig):
 
     model: str = GLOBAL_POLICY
     """Shipped global-graph policy to load by name (``global-exploration``, ``global-full``)."""
+    MODEL_BEFORE: ClassVar[str | None] = None  # the default global policy never changed
 
 
 @register

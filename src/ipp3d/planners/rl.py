@@ -13,7 +13,7 @@ import dataclasses
 import functools
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
@@ -91,14 +91,19 @@ class RLConfig(PlannerConfig):
     0 for a move that takes no photo; the decision is the legal node of highest sum.
     0 takes the policy's most probable node alone (the paper)."""
 
+    MODEL_BEFORE: ClassVar[str | None] = PAPER_POLICY
+    """The default ``model`` before it changed, which a folder that did not record the
+    model ran; None for a planner whose default model never changed."""
+
     @classmethod
     def recorded_options(cls, options: dict[str, Any], *, stored: bool = False) -> dict[str, Any]:
-        """``options`` with the ``model`` they load when no ``checkpoint`` is given: the
-        default model changed (:data:`~ipp3d.shipped.PAPER_POLICY` before), so a folder
-        records it; a recorded rl without one is from before and ran the paper's policy."""
+        """``options`` with the ``model`` they load when no ``checkpoint`` is given: rl's
+        default model changed (:data:`MODEL_BEFORE`), so a folder records it; a recorded
+        rl without one is from before and ran the paper's policy."""
         out = dict(options)
-        if out.get("checkpoint") is None and "model" not in out:
-            out["model"] = PAPER_POLICY if stored else SHIPPED_POLICY
+        if cls.MODEL_BEFORE is not None and out.get("checkpoint") is None and "model" not in out:
+            default = next(f.default for f in dataclasses.fields(cls) if f.name == "model")
+            out["model"] = cls.MODEL_BEFORE if stored else default
         return out
 
     def __post_init__(self) -> None:

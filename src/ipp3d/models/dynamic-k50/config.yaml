@@ -2,7 +2,7 @@ seed: 0
 total_steps: 150000
 episodes_per_update: 12
 workers: 2
-torch_threads: 1
+torch_threads: 2
 checkpoint_every_s: 600.0
 tensorboard: true
 keep_snapshots: true
