@@ -9,5 +9,6 @@ bash scripts/setup.sh
 # small matrices: multi-threaded BLAS only adds latency (see src/ipp3d/cli/main.py)
 export OPENBLAS_NUM_THREADS=1
 # the tests run in TEST_WORKERS processes (pytest-xdist; default 2, one per core of the
-# reference machine; 0 runs them in this process)
-exec .venv/bin/python -m pytest -q -n "${TEST_WORKERS:-2}" "$@"
+# reference machine; 0 runs them in this process); the Ray tests share one of them
+# (tests/conftest.py), so no worker's local Ray instance meets another worker's test
+exec .venv/bin/python -m pytest -q -n "${TEST_WORKERS:-2}" --dist loadgroup "$@"

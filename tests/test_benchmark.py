@@ -66,6 +66,7 @@ def test_resume_after_kill(tmp_path: Path) -> None:
     assert without_timing(partial) == without_timing(rows[: len(partial)])
 
 
+@pytest.mark.ray
 def test_local_and_ray_rows_identical(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     protocol = Protocol(("random", "greedy"), "random", worlds=2, trials=2, budget=TINY_BUDGET)
