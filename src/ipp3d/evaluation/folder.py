@@ -144,6 +144,7 @@ class Protocol:
     def specs(self) -> Iterator[MissionSpec]:
         """All missions, world-major so early results cover every planner."""
         cfg = self.config.replace(budget=self.budget).to_dict()
+        options = {name: self.recorded_options(name) for name in self.planners}
         for w in range(self.worlds):
             for t in range(self.trials):
                 for name in self.planners:
@@ -154,7 +155,7 @@ class Protocol:
                         self.scenario,
                         self.budget,
                         cfg,
-                        self.recorded_options(name),
+                        dict(options[name]),
                     )
 
     def curve_grid(self) -> np.ndarray:

@@ -102,8 +102,7 @@ class RLConfig(PlannerConfig):
         rl without one is from before and ran the paper's policy."""
         out = dict(options)
         if cls.MODEL_BEFORE is not None and out.get("checkpoint") is None and "model" not in out:
-            default = next(f.default for f in dataclasses.fields(cls) if f.name == "model")
-            out["model"] = cls.MODEL_BEFORE if stored else default
+            out["model"] = cls.MODEL_BEFORE if stored else cls.model  # (the field's default)
         return out
 
     def __post_init__(self) -> None:
