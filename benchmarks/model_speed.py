@@ -8,9 +8,10 @@ flies the same budget-10 missions (test worlds from 1000, mission seed 0) with t
 mission config it was trained with (its graph, sensor and observation schedule; global
 policies on CAtNIPP's 200 positions), through the planner that runs it (``rl`` for the
 dynamic graph, ``catnipp-g`` for the global one). Each row gives its ratio to the
-baseline model measured first in the same run. ``--view-bonus W`` adds a row for the
-baseline model flown with ``rl.view_bonus=W`` (the next-best-view term at decision time),
-right after the baseline.
+baseline model measured first in the same run; a shipped ensemble (``ensemble.yaml``)
+may be named too, and flies with its first member's mission config. ``--view-bonus W``
+adds a row for the baseline model flown with ``rl.view_bonus=W`` (the next-best-view
+term at decision time), right after the baseline.
 
     .venv/bin/python benchmarks/model_speed.py [--models dynamic-k10,dynamic-k20,...]
         [--worlds 3] [--baseline dynamic-k20] [--view-bonus W] [--out bench/model-speed]
@@ -35,7 +36,7 @@ from ipp3d.mission import MissionConfig
 from ipp3d.planners import make_planner
 from ipp3d.policy.ppo import TrainConfig
 from ipp3d.seeding import TEST_SEED0
-from ipp3d.shipped import shipped_models, shipped_policy_path
+from ipp3d.shipped import ensemble_members, shipped_ensembles, shipped_models, shipped_policy_path
 from ipp3d.world import World, random_orchard
 
 BASELINE = "dynamic-k20"
@@ -47,7 +48,10 @@ COLUMNS = ("model", "planner", "graph", "steps", "median_ms", "mean_ms", "ratio"
 
 
 def model_setting(name: str) -> tuple[str, MissionConfig]:
-    """The planner that runs shipped model ``name`` and the mission config it plans in."""
+    """The planner that runs shipped model ``name`` and the mission config it plans in (an
+    ensemble's: its first member's)."""
+    if name in shipped_ensembles():
+        name = ensemble_members(name)[0]
     config = TrainConfig.from_yaml(shipped_policy_path(name).parent / "config.yaml").mission
     graph = config.graph
     if graph.kind == "global":
@@ -76,9 +80,10 @@ def main() -> None:
     if args.view_bonus is not None and not (np.isfinite(args.view_bonus) and args.view_bonus > 0):
         ap.error("--view-bonus must be a positive number")
     names = args.models.split(",")
-    unknown = [n for n in [*names, args.baseline] if n not in shipped_models()]
+    known = shipped_models() + shipped_ensembles()
+    unknown = [n for n in [*names, args.baseline] if n not in known]
     if unknown:
-        ap.error(f"not shipped: {', '.join(unknown)} (shipped: {', '.join(shipped_models())})")
+        ap.error(f"not shipped: {', '.join(unknown)} (shipped: {', '.join(known)})")
     names = [args.baseline] + [n for n in names if n != args.baseline]
     runs: list[tuple[str, dict[str, object]]] = [(n, {"model": n}) for n in names]
     if args.view_bonus is not None:

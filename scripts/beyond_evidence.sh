@@ -12,12 +12,19 @@
 #                 policy's reference)
 #   valb:WHO      the same on the second validation set, worlds 2010-2029
 #                 (docs/results/beyond/val-b/WHO/FAMILY)
+#   valc:WHO      WHO on a third validation set of the random layout, worlds
+#                 1,000,000-1,000,039 (1 trial, budget 10; seeds of the training range, which
+#                 runs draw at random from 2^31, so all runs together meet one of these 40
+#                 with a chance near 1 in 1000), for settings chosen among candidates that were selected on
+#                 2000-2029 themselves; docs/results/beyond/val-c/WHO/random, paired against
+#                 val-c/dynamic-k20-view-prior-finetune (the single-policy default) there
 #   compare:WHO   paired per-world comparison of val:WHO (and valb:WHO where it exists)
 #                 against dynamic-k20, per family (.../WHO/FAMILY/vs-dynamic-k20)
 #   test:WHO      the main protocol (25 test worlds x 20 trials) and the three unseen
 #                 families (10 test worlds x 2 trials), as in docs/results.md
-# WHO is a shipped model NAME (rl with that model), oracle or greedy, or view-bonus-W (rl
-# with the paper-faithful dynamic-k20 and --planner-option rl.view_bonus=W).
+# WHO is a shipped model NAME (rl with that model), oracle or greedy, view-bonus-W (rl
+# with the paper-faithful dynamic-k20 and --planner-option rl.view_bonus=W), or shipped
+# policies joined by + (rl with the first as model and the others as rl.ensemble).
 # Test worlds are used only by test:, for a setting already chosen on the validation worlds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,16 +35,21 @@ if [ "${1:-}" = "--workers" ]; then
   workers=$2
   shift 2
 fi
-[ $# -ge 1 ] || { sed -n 2,22p "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n 2,28p "$0" >&2; exit 2; }
 FAMILIES=(random clustered rows uneven)
 VAL=(--seed0 2000 --worlds 10 --trials 1 --budget 10)
 VALB=(--seed0 2010 --worlds 20 --trials 1 --budget 10)
+VALC=(--seed0 1000000 --worlds 40 --trials 1 --budget 10)
+VALC_BASE=dynamic-k20-view-prior-finetune
 
 who_of() {  # the planner arguments of WHO
   case "$1" in
     oracle | greedy) echo "--planners $1" ;;
     view-bonus-*)  # the paper-faithful policy with the bonus
       echo "--planners rl --planner-option rl.model=dynamic-k20 --planner-option rl.view_bonus=${1#view-bonus-}" ;;
+    *+*)  # an ensemble: the first policy and the others as members
+      local rest=${1#*+}
+      echo "--planners rl --planner-option rl.model=${1%%+*} --planner-option rl.ensemble=[${rest//+/,}]" ;;
     *) echo "--planners rl --planner-option rl.model=$1" ;;
   esac
 }
@@ -60,6 +72,15 @@ for step in "$@"; do
         $ipp3d benchmark "${who[@]}" --scenario "$f" "${worlds[@]}" --workers "$workers" \
           --out "docs/results/beyond/$dir/$name/$f"
       done
+      ;;
+    valc:*)
+      read -ra who <<<"$(who_of "$name")"
+      out=docs/results/beyond/val-c/$name/random
+      $ipp3d benchmark "${who[@]}" "${VALC[@]}" --workers "$workers" --out "$out"
+      base=docs/results/beyond/val-c/$VALC_BASE/random
+      if [ "$name" != "$VALC_BASE" ] && [ -d "$base" ]; then
+        $ipp3d report "$base" "$out" --baseline "$base" --out "$out/vs-$VALC_BASE"
+      fi
       ;;
     compare:*)
       for dir in val val-b; do

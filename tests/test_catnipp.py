@@ -167,7 +167,9 @@ def test_catnipp_ts_executes_the_best_sampled_path(test_world: World, weights: s
     assert [r["x"] for r in a.trajectory] == [r["x"] for r in b.trajectory]
 
 
-@pytest.mark.parametrize("option", [{"view_bonus": 1.0}, {"lookahead_samples": 4}])
+@pytest.mark.parametrize(
+    "option", [{"view_bonus": 1.0}, {"lookahead_samples": 4}, {"ensemble": ["global-full"]}]
+)
 def test_catnipp_ts_refuses_the_argmax_planners_decision_options(
     option: dict[str, object],
 ) -> None:

@@ -75,8 +75,8 @@ def test_lookahead_leaves_the_mission_stream_alone_and_is_seeded(test_world: Wor
     assert mission.rng.bit_generator.state == before
     options = {"lookahead_samples": 3, "lookahead_horizon": 3}
     config = MissionConfig(budget=1.5)
-    a = run_mission(test_world, make_planner("rl", options), config, seed=3)
-    b = run_mission(test_world, make_planner("rl", options), config, seed=3)
+    a = run_mission(test_world, _planner(**options), config, seed=3)
+    b = run_mission(test_world, _planner(**options), config, seed=3)
     assert [r["x"] for r in a.trajectory] == [r["x"] for r in b.trajectory]
     assert a.mission.collisions == 0
 
@@ -123,7 +123,7 @@ def test_return_scores_are_the_first_reward_plus_the_critic(test_world: World) -
     assert scores.max() != pytest.approx(reward)
     assert mission.graph.legal[node]
     config = MissionConfig(budget=1.5)
-    a = run_mission(test_world, make_planner("rl", options), config, seed=3)
-    b = run_mission(test_world, make_planner("rl", options), config, seed=3)
+    a = run_mission(test_world, _planner(**options), config, seed=3)
+    b = run_mission(test_world, _planner(**options), config, seed=3)
     assert [r["x"] for r in a.trajectory] == [r["x"] for r in b.trajectory]
     assert a.mission.collisions == 0

@@ -87,8 +87,9 @@ class CatnippTSConfig(CatnippConfig):
         require(self.horizon >= 1, "horizon must be >= 1")
         require(1 <= self.execute <= self.horizon, "execute must be in [1, horizon]")
         require(
-            self.view_bonus == 0 and self.lookahead_samples == 1,
-            "catnipp-ts samples its own paths: view_bonus and lookahead_samples do not apply",
+            self.view_bonus == 0 and self.lookahead_samples == 1 and not self.ensemble,
+            "catnipp-ts samples its own paths from one policy: view_bonus, "
+            "lookahead_samples and ensemble do not apply",
         )
 
 

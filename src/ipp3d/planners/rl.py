@@ -1,9 +1,10 @@
 """The learned dynamic-graph planner: the PPO-trained attention policy, used greedily.
 
-By default it loads the policy shipped with the package
-(``ipp3d/models/dynamic-k20/policy.safetensors``); ``model`` picks another shipped policy by
-name (``ipp3d/models/NAME/``) and ``checkpoint`` any other weights (a ``policy.safetensors``
-file or a training run's folder). torch is
+By default it loads the model shipped as :data:`~ipp3d.shipped.SHIPPED_POLICY` (an
+ensemble of shipped policies); ``model`` picks another shipped policy or ensemble by name
+(``ipp3d/models/NAME/``), ``checkpoint`` any other weights (a ``policy.safetensors`` file
+or a training run's folder), and ``ensemble`` adds policies that decide with it (the
+legal node of highest mean log-probability). torch is
 imported when the planner is built, so importing :mod:`ipp3d.planners` stays fast.
 """
 
@@ -25,19 +26,61 @@ from ipp3d.mission.mission import Mission
 from ipp3d.planners.base import Decision, Planner, PlannerConfig, register
 from ipp3d.planners.lookahead import PolicyLookahead
 from ipp3d.planners.search import DEFAULT_INFO_WEIGHT, MIN_COST
-from ipp3d.shipped import PAPER_POLICY, SHIPPED_POLICY, shipped_models, shipped_policy_path
+from ipp3d.shipped import (
+    PAPER_POLICY,
+    SHIPPED_POLICY,
+    ensemble_members,
+    shipped_ensembles,
+    shipped_models,
+    shipped_policy_path,
+)
 
 if TYPE_CHECKING:
+    from ipp3d.policy.inputs import Observation
     from ipp3d.policy.network import PolicyInput
 
 
-def resolve_checkpoint(checkpoint: str | None, model: str = SHIPPED_POLICY) -> Path:
+def resolve_checkpoint(checkpoint: str | None, model: str) -> Path:
     """The weights file for the ``checkpoint`` option, else the shipped policy ``model``."""
     if checkpoint is None:
         return shipped_policy_path(model)
     from ipp3d.policy.checkpoint import weights_file
 
     return weights_file(Path(checkpoint).expanduser())
+
+
+def _member_path(name: str) -> Path:
+    """The weights file of an ``ensemble`` entry: a shipped model's, else a file or run
+    folder."""
+    if name in shipped_models():
+        return shipped_policy_path(name)
+    from ipp3d.policy.checkpoint import weights_file
+
+    path = Path(name).expanduser()
+    if not path.exists():
+        raise ConfigError(
+            f"rl.ensemble: {name!r} is no shipped model ({', '.join(shipped_models())}) "
+            "and no such file or folder"
+        )
+    return weights_file(path)
+
+
+def _member_mismatch(first: Any, other: Any) -> str | None:
+    """How policy config ``other`` sees the graph differently from ``first``, or None."""
+    if other.view_feature != first.view_feature:
+        return f"{'reads' if other.view_feature else 'does not read'} the unknown-view feature"
+    if other.tokens != first.tokens:
+        return f"has {other.tokens} tokens"
+    if other.tokens == "position" and other.n_yaws != first.n_yaws:
+        return f"has position tokens for {other.n_yaws} yaws"
+    return None
+
+
+def _load_file(path: Path) -> Any:
+    """The policy in weights file ``path`` (loaded once per process)."""
+    if not path.is_file():
+        raise CheckpointError(f"{path}: policy checkpoint not found")
+    return _load(str(path.resolve()), path.stat().st_mtime_ns)
 
 
 _WARMUP_NODES = 8
@@ -67,8 +110,10 @@ class RLConfig(PlannerConfig):
     """Which policy to load and how to run it."""
 
     model: str = SHIPPED_POLICY
-    """Shipped policy to load by name (a folder of ``ipp3d/models``). The default is the
-    view-prior fine-tuned policy; ``dynamic-k20`` is the paper-faithful one."""
+    """Shipped model to load by name (a folder of ``ipp3d/models``): one policy, or an
+    ensemble of shipped policies that decide together (its ``ensemble.yaml``). The default
+    is the ensemble of three view-prior policies; ``dynamic-k20`` is the paper-faithful
+    policy."""
     checkpoint: str | None = None
     """Policy weights (file or run folder) instead of a shipped ``model``."""
     threads: int = 1
@@ -85,6 +130,11 @@ class RLConfig(PlannerConfig):
     lookahead_score: Literal["information", "return"] = "information"
     """What ranks the paths: their views' information, or the policy's own estimates (the
     simulated exploration rewards plus the critic's value where the path ends)."""
+    ensemble: tuple[str, ...] = ()
+    """More policies to decide with (shipped model names, policy files or run folders):
+    the decision is the legal node of highest mean log-probability over ``model`` (or
+    ``checkpoint``) and these, each policy keeping its own recurrent state. Empty runs
+    the one policy alone."""
     view_bonus: float = 0.0
     """Weight of a next-best-view term added to the policy's log-probabilities: each node's
     unknown view fraction (:class:`~ipp3d.graph.view.ViewVolume`) per unit of its cost,
@@ -115,6 +165,14 @@ class RLConfig(PlannerConfig):
             "view_bonus must be a finite number >= 0",
         )
         require(
+            all(m.strip() for m in self.ensemble),
+            "ensemble entries must be shipped model names or weight paths",
+        )
+        require(
+            not self.ensemble or self.lookahead_samples == 1,
+            "ensemble and lookahead_samples > 1 cannot be combined (set one of them only)",
+        )
+        require(
             self.view_bonus == 0 or self.lookahead_samples == 1,
             "view_bonus and lookahead_samples > 1 cannot be combined (set one of them only)",
         )
@@ -135,21 +193,40 @@ class RLPlanner(Planner):
         torch.set_num_threads(self.config.threads)
         from ipp3d.policy import inputs  # noqa: F401  (imported before planning)
 
-        if self.config.checkpoint is None:
-            known = shipped_models()
-            if self.config.model not in known:
-                raise ConfigError(
-                    f"{self.name}.model: no shipped policy {self.config.model!r} "
-                    f"(shipped: {', '.join(known)})"
-                )
-        path = resolve_checkpoint(self.config.checkpoint, self.config.model)
-        if not path.is_file():
-            raise CheckpointError(f"{path}: policy checkpoint not found")
-        self.path = path
-        self.policy = _load(str(path.resolve()), path.stat().st_mtime_ns)
-        self._state = self.policy.initial_state()
-        self._view: ViewVolume | None = None
         cfg = self.config
+        members = list(cfg.ensemble)
+        if cfg.checkpoint is None and cfg.model in shipped_ensembles():
+            try:
+                first, *rest = ensemble_members(cfg.model)
+            except ValueError as e:
+                raise CheckpointError(str(e)) from None
+            path = shipped_policy_path(first)
+            members = rest + members
+        elif cfg.checkpoint is None and cfg.model not in shipped_models():
+            raise ConfigError(
+                f"{self.name}.model: no shipped policy {cfg.model!r} (shipped: "
+                f"{', '.join(shipped_models() + shipped_ensembles())})"
+            )
+        else:
+            path = resolve_checkpoint(cfg.checkpoint, cfg.model)
+        self.path = path
+        self.policy = _load_file(path)
+        self._state = self.policy.initial_state()
+        self.members = [self.policy] + [_load_file(_member_path(m)) for m in members]
+        """The policies that decide together (the first is :attr:`policy`)."""
+        for other, name in zip(self.members[1:], members, strict=True):
+            if (why := _member_mismatch(self.policy.config, other.config)) is not None:
+                raise ConfigError(
+                    f"{self.name}.ensemble: {name!r} {why}, unlike {path}; an ensemble's "
+                    "policies must see the same graph (node features and tokens)"
+                )
+        if cfg.lookahead_samples > 1 and len(self.members) > 1:
+            raise ConfigError(
+                f"{self.name}: lookahead_samples > 1 runs one policy, and model "
+                f"{cfg.model!r} is an ensemble (pick one of its members with model=...)"
+            )
+        self._states = [m.initial_state() for m in self.members]
+        self._view: ViewVolume | None = None
         self.lookahead = (
             PolicyLookahead(
                 self.policy,
@@ -190,6 +267,7 @@ class RLPlanner(Planner):
                 f"a graph with {n_yaws} yaws (graph.yaws)"
             )
         self._state = self.policy.initial_state()
+        self._states = [m.initial_state() for m in self.members]
         if self.config.view_bonus > 0:
             # the mission's own view volume when its nodes carry the feature, else ours
             self._view = mission.view_volume
@@ -202,29 +280,58 @@ class RLPlanner(Planner):
 
         from ipp3d.policy.inputs import observe, policy_input
 
-        x = policy_input(observe(mission), *self._state)
+        obs = observe(mission)
+        if len(self.members) > 1:
+            return self._ensemble_decision(mission, obs)
+        x = policy_input(obs, *self._state)
         with torch.no_grad():
             out = self.policy(x)
         self._state = (out.h, out.c)
         if self.lookahead is not None:
             return self.lookahead.decide(mission, out.log_probs, self._state, self.rng)
-        if self._view is not None:
-            return self._with_view_bonus(mission, out.log_probs[0].numpy())
+        log_probs = out.log_probs[0].numpy()
         if self.policy.config.view_prior and not mission.config.arrival_shot:
-            return self._without_photoless_prior(mission, x, out.log_probs[0].numpy())
-        return int(torch.argmax(out.log_probs[0]))
+            log_probs = self._without_photoless_prior(mission, x, self.policy, log_probs)
+        if self._view is not None:
+            return self._with_view_bonus(mission, log_probs)
+        return int(np.argmax(log_probs))
 
+    def _ensemble_decision(self, mission: Mission, obs: Observation) -> int:
+        """The legal node of highest mean log-probability over :attr:`members` (plus the
+        view bonus); every member advances its own recurrent state."""
+        import torch
+
+        from ipp3d.policy.inputs import policy_input
+
+        total: np.ndarray | None = None
+        for i, member in enumerate(self.members):
+            x = policy_input(obs, *self._states[i])
+            with torch.no_grad():
+                out = member(x)
+            self._states[i] = (out.h, out.c)
+            log_probs = out.log_probs[0].numpy()
+            if member.config.view_prior and not mission.config.arrival_shot:
+                log_probs = self._without_photoless_prior(mission, x, member, log_probs)
+            total = log_probs.astype(np.float64) if total is None else total + log_probs
+        assert total is not None
+        mean = total / len(self.members)
+        if self._view is not None:
+            return self._with_view_bonus(mission, mean)
+        return int(np.argmax(mean))
+
+    @staticmethod
     def _without_photoless_prior(
-        self, mission: Mission, x: PolicyInput, log_probs: np.ndarray
-    ) -> int:
-        """The decision of a ``view_prior`` policy under the paper's photo schedule: the
-        network adds the prior to every node, this takes it back from the moves that take
-        no photo (they reveal nothing)."""
+        mission: Mission, x: PolicyInput, policy: Any, log_probs: np.ndarray
+    ) -> np.ndarray:
+        """The log-probabilities of a ``view_prior`` policy under the paper's photo
+        schedule: the network adds the prior to every node, this takes it back from the
+        moves that take no photo (they reveal nothing). Only the argmax is used, so they
+        are not renormalised."""
         from ipp3d.policy.network import view_prior
 
-        prior = view_prior(x.nodes, self.policy.config.view_prior)[0].numpy()
+        prior = view_prior(x.nodes, policy.config.view_prior)[0].numpy()
         photo = mission.takes_photo(mission.graph.poses[: log_probs.shape[0]])
-        return int(np.argmax(np.where(photo, log_probs, log_probs - prior)))
+        return np.where(photo, log_probs, log_probs - prior)
 
     def _with_view_bonus(self, mission: Mission, log_probs: np.ndarray) -> int:
         """The legal node of highest log-probability plus ``view_bonus`` x its unknown
