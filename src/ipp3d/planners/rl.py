@@ -54,6 +54,11 @@ def _member_path(name: str) -> Path:
     folder."""
     if name in shipped_models():
         return shipped_policy_path(name)
+    if name in shipped_ensembles():
+        raise ConfigError(
+            f"rl.ensemble: {name!r} is itself an ensemble; name its members "
+            f"({', '.join(ensemble_members(name))}) instead"
+        )
     from ipp3d.policy.checkpoint import weights_file
 
     path = Path(name).expanduser()
