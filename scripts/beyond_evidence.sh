@@ -15,9 +15,9 @@
 #   valc:WHO      WHO on a third validation set of the random layout, worlds
 #                 1,000,000-1,000,039 (1 trial, budget 10; seeds of the training range, which
 #                 runs draw at random from 2^31, so all runs together meet one of these 40
-#                 with a chance near 1 in 1000), for settings chosen among candidates that were selected on
-#                 2000-2029 themselves; docs/results/beyond/val-c/WHO/random, paired against
-#                 val-c/dynamic-k20-view-prior-finetune (the single-policy default) there
+#                 with a chance near 1 in 1000), for settings chosen among candidates that
+#                 were selected on 2000-2029 themselves; docs/results/beyond/val-c/WHO/random,
+#                 paired against val-c/dynamic-k20-view-prior-finetune (the former default)
 #   compare:WHO   paired per-world comparison of val:WHO (and valb:WHO where it exists)
 #                 against dynamic-k20, per family (.../WHO/FAMILY/vs-dynamic-k20)
 #   test:WHO      the main protocol (25 test worlds x 20 trials) and the three unseen

@@ -117,10 +117,10 @@ class CatnippTS(CatnippGreedy):
         from ipp3d.policy.inputs import observe, policy_input
 
         obs = observe(mission)
-        state = self._state
+        state = self._states[0]
         with torch.no_grad():
             out = self.policy(policy_input(obs, *state))
-        self._state = (out.h, out.c)
+        self._states[0] = (out.h, out.c)
         while self._plan and not mission.graph.legal[self._plan[0]]:
             self._plan.clear()
         if not self._plan:

@@ -216,7 +216,6 @@ class RLPlanner(Planner):
             path = resolve_checkpoint(cfg.checkpoint, cfg.model)
         self.path = path
         self.policy = _load_file(path)
-        self._state = self.policy.initial_state()
         self.members = [self.policy] + [_load_file(_member_path(m)) for m in members]
         """The policies that decide together (the first is :attr:`policy`)."""
         for other, name in zip(self.members[1:], members, strict=True):
@@ -231,6 +230,7 @@ class RLPlanner(Planner):
                 f"{cfg.model!r} is an ensemble (pick one of its members with model=...)"
             )
         self._states = [m.initial_state() for m in self.members]
+        """Each member's recurrent state (the first is :attr:`policy`'s)."""
         self._view: ViewVolume | None = None
         self.lookahead = (
             PolicyLookahead(
@@ -271,7 +271,6 @@ class RLPlanner(Planner):
                 f"{self.path}: a position-token policy for {net.n_yaws} yaws cannot plan on "
                 f"a graph with {n_yaws} yaws (graph.yaws)"
             )
-        self._state = self.policy.initial_state()
         self._states = [m.initial_state() for m in self.members]
         if self.config.view_bonus > 0:
             # the mission's own view volume when its nodes carry the feature, else ours
@@ -286,43 +285,35 @@ class RLPlanner(Planner):
         from ipp3d.policy.inputs import observe, policy_input
 
         obs = observe(mission)
-        if len(self.members) > 1:
-            return self._ensemble_decision(mission, obs)
-        x = policy_input(obs, *self._state)
-        with torch.no_grad():
-            out = self.policy(x)
-        self._state = (out.h, out.c)
-        if self.lookahead is not None:
-            return self.lookahead.decide(mission, out.log_probs, self._state, self.rng)
-        log_probs = out.log_probs[0].numpy()
-        if self.policy.config.view_prior and not mission.config.arrival_shot:
-            log_probs = self._without_photoless_prior(mission, x, self.policy, log_probs)
+        if self.lookahead is not None:  # one policy (an ensemble is refused at init)
+            with torch.no_grad():
+                out = self.policy(policy_input(obs, *self._states[0]))
+            self._states[0] = (out.h, out.c)
+            return self.lookahead.decide(mission, out.log_probs, self._states[0], self.rng)
+        # the legal node of highest mean log-probability over the members (one policy: its
+        # own most probable node), plus the view bonus
+        per_member = [self._member_log_probs(i, mission, obs) for i in range(len(self.members))]
+        log_probs = np.stack(per_member).mean(axis=0, dtype=np.float64)
         if self._view is not None:
             return self._with_view_bonus(mission, log_probs)
         return int(np.argmax(log_probs))
 
-    def _ensemble_decision(self, mission: Mission, obs: Observation) -> int:
-        """The legal node of highest mean log-probability over :attr:`members` (plus the
-        view bonus); every member advances its own recurrent state."""
+    def _member_log_probs(self, i: int, mission: Mission, obs: Observation) -> np.ndarray:
+        """Member ``i``'s log-probabilities of this step's nodes (its view prior taken back
+        from photo-less moves where it applies); advances its recurrent state."""
         import torch
 
         from ipp3d.policy.inputs import policy_input
 
-        total: np.ndarray | None = None
-        for i, member in enumerate(self.members):
-            x = policy_input(obs, *self._states[i])
-            with torch.no_grad():
-                out = member(x)
-            self._states[i] = (out.h, out.c)
-            log_probs = out.log_probs[0].numpy()
-            if member.config.view_prior and not mission.config.arrival_shot:
-                log_probs = self._without_photoless_prior(mission, x, member, log_probs)
-            total = log_probs.astype(np.float64) if total is None else total + log_probs
-        assert total is not None
-        mean = total / len(self.members)
-        if self._view is not None:
-            return self._with_view_bonus(mission, mean)
-        return int(np.argmax(mean))
+        member = self.members[i]
+        x = policy_input(obs, *self._states[i])
+        with torch.no_grad():
+            out = member(x)
+        self._states[i] = (out.h, out.c)
+        log_probs = out.log_probs[0].numpy()
+        if member.config.view_prior and not mission.config.arrival_shot:
+            log_probs = self._without_photoless_prior(mission, x, member, log_probs)
+        return log_probs
 
     @staticmethod
     def _without_photoless_prior(
