@@ -29,6 +29,7 @@ from ipp3d._jit_cache import jit
 from ipp3d.config import Config, require
 from ipp3d.world.traversal import axis_walk
 from ipp3d.world.voxels import FREE, OCCUPIED, TARGET, voxel_index
+from ipp3d.world.workspace import Grid, as_workspace
 
 
 def logit(p: float) -> float:
@@ -68,6 +69,7 @@ def _fuse_scan(
     stamp: np.ndarray,
     end_stamp: np.ndarray,
     scan: int,
+    scale: float,
     origin: np.ndarray,
     dirs: np.ndarray,
     ranges: np.ndarray,
@@ -83,19 +85,20 @@ def _fuse_scan(
 ) -> int:
     """One scan's update (see the module docstring); returns the number of voxels changed.
 
-    ``ranges`` are distances along the unit ``dirs`` in workspace units (> ``max_range``
-    or inf: no return). The changed voxels' flat indices are written to ``touched``.
-    ``stamp`` marks the voxels of this scan: ``2 * scan`` free, ``2 * scan + 1`` hit.
+    ``ranges`` are distances along the unit ``dirs`` in workspace lengths (> ``max_range``
+    or inf: no return); ``scale`` is the grid's voxels per unit length. The changed
+    voxels' flat indices are written to ``touched``. ``stamp`` marks the voxels of this
+    scan: ``2 * scan`` free, ``2 * scan + 1`` hit.
     """
     free_mark = 2 * scan
     hit_mark = free_mark + 1
-    res = logodds.shape[0]
-    ox = origin[0] * res
-    oy = origin[1] * res
-    oz = origin[2] * res
-    i0 = min(max(int(np.floor(ox)), 0), res - 1)
-    j0 = min(max(int(np.floor(oy)), 0), res - 1)
-    k0 = min(max(int(np.floor(oz)), 0), res - 1)
+    nx, ny, nz = logodds.shape
+    ox = origin[0] * scale
+    oy = origin[1] * scale
+    oz = origin[2] * scale
+    i0 = min(max(int(np.floor(ox)), 0), nx - 1)
+    j0 = min(max(int(np.floor(oy)), 0), ny - 1)
+    k0 = min(max(int(np.floor(oz)), 0), nz - 1)
     n = 0
     m = dirs.shape[0]
     walk = np.zeros(m, dtype=np.bool_)
@@ -104,15 +107,15 @@ def _fuse_scan(
         d = ranges[r]
         hit = d <= max_range
         t = d if hit else max_range
-        hx = int(np.floor(ox + dirs[r, 0] * t * res))
-        hy = int(np.floor(oy + dirs[r, 1] * t * res))
-        hz = int(np.floor(oz + dirs[r, 2] * t * res))
-        if not (0 <= hx < res and 0 <= hy < res and 0 <= hz < res):
+        hx = int(np.floor(ox + dirs[r, 0] * t * scale))
+        hy = int(np.floor(oy + dirs[r, 1] * t * scale))
+        hz = int(np.floor(oz + dirs[r, 2] * t * scale))
+        if not (0 <= hx < nx and 0 <= hy < ny and 0 <= hz < nz):
             walk[r] = True
         elif hit:
             if stamp[hx, hy, hz] != hit_mark:
                 stamp[hx, hy, hz] = hit_mark
-                touched[n] = (hx * res + hy) * res + hz
+                touched[n] = (hx * ny + hy) * nz + hz
                 n += 1
                 walk[r] = True
         elif end_stamp[hx, hy, hz] != scan:
@@ -124,10 +127,10 @@ def _fuse_scan(
             continue
         d = ranges[r]
         hit = d <= max_range
-        t_end = (d if hit else max_range) * res
-        ex = int(np.floor(ox + dirs[r, 0] * d * res)) if hit else -1
-        ey = int(np.floor(oy + dirs[r, 1] * d * res)) if hit else -1
-        ez = int(np.floor(oz + dirs[r, 2] * d * res)) if hit else -1
+        t_end = (d if hit else max_range) * scale
+        ex = int(np.floor(ox + dirs[r, 0] * d * scale)) if hit else -1
+        ey = int(np.floor(oy + dirs[r, 1] * d * scale)) if hit else -1
+        ez = int(np.floor(oz + dirs[r, 2] * d * scale)) if hit else -1
         ix, iy, iz = i0, j0, k0
         sx, tdx, tmx = axis_walk(ox, ix, dirs[r, 0])
         sy, tdy, tmy = axis_walk(oy, iy, dirs[r, 1])
@@ -137,35 +140,35 @@ def _fuse_scan(
                 break
             if stamp[ix, iy, iz] < free_mark:
                 stamp[ix, iy, iz] = free_mark
-                touched[n] = (ix * res + iy) * res + iz
+                touched[n] = (ix * ny + iy) * nz + iz
                 n += 1
             if tmx <= tmy and tmx <= tmz:
                 if tmx >= t_end:
                     break
                 ix += sx
                 tmx += tdx
-                if ix < 0 or ix >= res:
+                if ix < 0 or ix >= nx:
                     break
             elif tmy <= tmz:
                 if tmy >= t_end:
                     break
                 iy += sy
                 tmy += tdy
-                if iy < 0 or iy >= res:
+                if iy < 0 or iy >= ny:
                     break
             else:
                 if tmz >= t_end:
                     break
                 iz += sz
                 tmz += tdz
-                if iz < 0 or iz >= res:
+                if iz < 0 or iz >= nz:
                     break
     # apply: once per voxel, then write the thresholded state into the belief
     for q in range(n):
         key = touched[q]
-        i = key // (res * res)
-        j = (key // res) % res
-        k = key % res
+        i = key // (ny * nz)
+        j = (key // nz) % ny
+        k = key % nz
         if stamp[i, j, k] == hit_mark:
             v = min(logodds[i, j, k] + l_hit, l_max)
         else:
@@ -181,10 +184,10 @@ def _fuse_scan(
 class LogOddsGrid:
     """The log-odds occupancy grid a depth camera builds (one per mission)."""
 
-    def __init__(self, resolution: int, config: LogOddsConfig | None = None) -> None:
+    def __init__(self, grid: Grid, config: LogOddsConfig | None = None) -> None:
         self.config = cfg = config or LogOddsConfig()
-        self.resolution = resolution
-        shape = (resolution, resolution, resolution)
+        self.workspace = ws = as_workspace(grid)
+        shape = ws.shape
         self.logodds = np.zeros(shape, dtype=np.float32)
         """Log-odds of every voxel; 0 (probability 0.5) until a scan touches it."""
         self.observed = np.zeros(shape, dtype=np.bool_)
@@ -193,7 +196,8 @@ class LogOddsGrid:
         """Voxels holding at least one target detection."""
         self._stamp = np.zeros(shape, dtype=np.int32)
         self._end_stamp = np.zeros(shape, dtype=np.int32)
-        self._touched = np.empty(resolution**3, dtype=np.int64)
+        self._touched = np.empty(0, dtype=np.int64)
+        """Changed voxels of one scan; grown to :meth:`_capacity` when a scan needs it."""
         self._scans = 0
         self._l = (
             logit(cfg.hit_prob),
@@ -211,19 +215,23 @@ class LogOddsGrid:
         max_range: float,
         belief: np.ndarray,
     ) -> int:
-        """Fuse one depth scan taken at ``origin`` (workspace units) into the grid.
+        """Fuse one depth scan taken at ``origin`` (workspace coordinates) into the grid.
 
-        ``dirs`` (``M x 3`` unit vectors) and ``ranges`` (``M``, workspace units; inf or
+        ``dirs`` (``M x 3`` unit vectors) and ``ranges`` (``M``, workspace lengths; inf or
         beyond ``max_range`` for no return) are the pixels' rays. ``belief`` (the robot's
         uint8 grid) gets the new state of every voxel changed. Returns how many changed.
         """
         self._scans += 1
+        need = self._capacity(len(dirs), max_range)
+        if self._touched.size < need:
+            self._touched = np.empty(need, dtype=np.int64)
         l_hit, l_miss, l_min, l_max, l_occ = self._l
         n = _fuse_scan(
             self.logodds,
             self._stamp,
             self._end_stamp,
             self._scans,
+            self.workspace.scale,
             np.ascontiguousarray(origin, dtype=np.float64),
             np.ascontiguousarray(dirs, dtype=np.float64),
             np.ascontiguousarray(ranges, dtype=np.float64),
@@ -240,11 +248,18 @@ class LogOddsGrid:
         self.observed.reshape(-1)[self._touched[:n]] = True
         return int(n)
 
+    def _capacity(self, rays: int, max_range: float) -> int:
+        """Most voxels one scan of ``rays`` rays can change: each ray crosses at most
+        three voxels per voxel length of its range, plus the two at its ends; never more
+        than the grid holds."""
+        per_ray = 3 * (math.ceil(max_range * self.workspace.scale) + 2)
+        return min(self.workspace.n_voxels, rays * per_ray)
+
     def mark_targets(self, points: np.ndarray, belief: np.ndarray) -> None:
         """Record target detections at ``points`` (``K x 3``); occupied ones become TARGET."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        inside = np.all((pts >= 0.0) & (pts <= 1.0), axis=1)
-        v = voxel_index(pts[inside], self.resolution)
+        inside = self.workspace.contains(pts)
+        v = voxel_index(pts[inside], self.workspace)
         a, b, c = v[:, 0], v[:, 1], v[:, 2]
         self.targets[a, b, c] = True
         occupied = self.logodds[a, b, c] >= self._l[4]

@@ -62,14 +62,19 @@ class PoseDrift:
 
     ``scale`` is the metres per workspace unit along x, y, z
     (:func:`~ipp3d.world.metric.metres_per_unit`). True positions are kept inside the
-    workspace (the unit cube): the world ends there.
+    workspace box ``[0, upper]`` (default the unit cube): the world ends there.
     """
 
     def __init__(
-        self, config: LocalisationConfig, scale: np.ndarray, rng: np.random.Generator
+        self,
+        config: LocalisationConfig,
+        scale: np.ndarray,
+        rng: np.random.Generator,
+        upper: np.ndarray | None = None,
     ) -> None:
         self.config = config
         self.scale = np.asarray(scale, dtype=np.float64).reshape(3)
+        self.upper = np.ones(3) if upper is None else np.asarray(upper, dtype=np.float64)
         self.rng = rng
         self.offset = np.zeros(3)
         """True minus believed position (workspace units)."""
@@ -94,7 +99,7 @@ class PoseDrift:
 
     def true_pose(self, believed: Pose) -> Pose:
         """Where the robot really is when it believes it is at ``believed``."""
-        p = np.clip(believed.position + self.offset, 0.0, 1.0)
+        p = np.clip(believed.position + self.offset, 0.0, self.upper)
         return Pose(float(p[0]), float(p[1]), float(p[2]), wrap_yaw(believed.yaw + self.yaw_offset))
 
     @property

@@ -117,7 +117,12 @@ class Mission:
                     "localisation: pose drift needs a sensor that maps from a believed pose "
                     "(sensor.model=rendered)"
                 )
-            self.drift = PoseDrift(config.localisation, metres_per_unit(world.scenario), self.rng)
+            self.drift = PoseDrift(
+                config.localisation,
+                metres_per_unit(world.scenario),
+                self.rng,
+                world.workspace.upper,
+            )
         scan: list[Photo] = []
         if config.initial_scan:
             pose = self.pose

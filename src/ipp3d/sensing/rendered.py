@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ipp3d._jit_cache import jit
 from ipp3d.belief.logodds import LogOddsGrid
 from ipp3d.errors import ConfigError
 from ipp3d.sensing.base import Reading
@@ -107,7 +108,7 @@ class RenderedCamera:
         self._origins = np.empty((len(local), 3), dtype=np.float32)
         self._dists = np.full(len(local), config.max_range, dtype=np.float32)
         self.scale = metres_per_unit(world.scenario)
-        self.grid = LogOddsGrid(world.cube_resolution("the rendered camera"), rc.logodds)
+        self.grid = LogOddsGrid(world.workspace, rc.logodds)
         self._tree = cKDTree(world.targets * self.scale) if world.n_targets else None
         self._n_targets = world.n_targets
         self._last: tuple[np.ndarray, ...] | None = None
@@ -134,12 +135,8 @@ class RenderedCamera:
     # -- geometry ------------------------------------------------------------------------
     def directions(self, yaw: float) -> np.ndarray:
         """Unit ray directions of every pixel (``H*W x 3`` float32, row-major) at ``yaw``."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        loc = self._local
-        out = np.empty(loc.shape, dtype=np.float32)
-        out[:, 0] = c * loc[:, 0] - s * loc[:, 1]
-        out[:, 1] = s * loc[:, 0] + c * loc[:, 1]
-        out[:, 2] = loc[:, 2]
+        out = np.empty(self._local.shape, dtype=np.float32)
+        _rotate_yaw(self._local, math.cos(yaw), math.sin(yaw), out)
         return out
 
     def render(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -198,15 +195,15 @@ class RenderedCamera:
         same_yaw = believed.yaw == true_pose.yaw
         dirs_belief = dirs_true if same_yaw else self.directions(believed.yaw)
         self.grid.integrate(believed.position, dirs_belief, ranges, self.config.max_range, belief)
-        local_pts = self._local * np.where(hit, ranges, 0.0)[:, None]  # camera frame
-        true_pts, px = self._detect(instance, local_pts, true_pose)
+        true_pts, px = self._detect(instance, ranges, true_pose)
         if noise.false_per_image > 0:
             assert rng is not None
             k_false = int(rng.poisson(noise.false_per_image))
             returns = np.flatnonzero(hit)
             if k_false and returns.size:
                 pick = returns[rng.integers(0, returns.size, size=k_false)]
-                true_pts = np.concatenate([true_pts, _to_world(local_pts[pick], true_pose)])
+                picked = self._local[pick] * ranges[pick, None]  # camera frame
+                true_pts = np.concatenate([true_pts, _to_world(picked, true_pose)])
                 rc = np.stack([pick // self.width, pick % self.width], axis=1) + 0.5
                 px = np.concatenate([px, rc])
         if noise.position_sigma_m > 0 and len(true_pts):
@@ -231,7 +228,7 @@ class RenderedCamera:
 
     # -- internals -----------------------------------------------------------------------
     def _detect(
-        self, instance: np.ndarray, local_pts: np.ndarray, pose: Pose
+        self, instance: np.ndarray, ranges: np.ndarray, pose: Pose
     ) -> tuple[np.ndarray, np.ndarray]:
         """The apples detected in one image: their points in the world (seen from
         ``pose``, the centroid of their pixels' 3D points) and image positions."""
@@ -247,12 +244,13 @@ class RenderedCamera:
         if not seen.size:
             return none
         pix = np.flatnonzero(apple)
+        local_pts = self._local[pix] * ranges[pix, None]  # the apple pixels' points
         cnt = count[seen].astype(np.float64)
 
         def mean(values: np.ndarray) -> np.ndarray:
             return np.bincount(ids, weights=values, minlength=n)[seen] / cnt
 
-        centroid = np.stack([mean(local_pts[apple, a]) for a in range(3)], axis=1)
+        centroid = np.stack([mean(local_pts[:, a]) for a in range(3)], axis=1)
         px = np.stack([mean((pix // self.width) + 0.5), mean((pix % self.width) + 0.5)], axis=1)
         world_pts = _to_world(centroid, pose)
         if noise.miss_base > 0 or noise.miss_per_m > 0 or noise.miss_occluded > 0:
@@ -283,6 +281,18 @@ class RenderedCamera:
         false = ~np.isfinite(dist)
         matched = idx[~false].astype(np.int64)
         return np.unique(matched), false, matched
+
+
+@jit(nogil=True)
+def _rotate_yaw(local: np.ndarray, c: float, s: float, out: np.ndarray) -> None:
+    """``out`` (float32) = the camera-frame unit vectors ``local`` turned by the yaw whose
+    cosine and sine are ``c`` and ``s``."""
+    for i in range(local.shape[0]):
+        x = local[i, 0]
+        y = local[i, 1]
+        out[i, 0] = c * x - s * y
+        out[i, 1] = s * x + c * y
+        out[i, 2] = local[i, 2]
 
 
 def _to_world(local: np.ndarray, pose: Pose) -> np.ndarray:

@@ -1,9 +1,12 @@
 """Metres per workspace unit of a scenario, for the models whose parameters are physical.
 
-Scenarios live in the unit cube; one with a ``metric_scale`` says how many metres one unit
-spans along x, y and z. The noise models of the rendered camera and the localisation drift
-are stated in metres, so they need that scale; a scenario without one is taken to span
-:data:`DEFAULT_METRES_PER_UNIT` metres along every axis.
+A scenario with a metric workspace (``extent`` and ``voxel_size``,
+:class:`~ipp3d.world.workspace.Workspace`) is already in metres: one unit is one metre.
+A unit-cube scenario with a ``metric_scale`` says how many metres one unit spans along
+x, y and z. The noise models of the rendered
+camera and the localisation drift are stated in metres, so they need that scale; a
+unit-cube scenario without one is taken to span :data:`DEFAULT_METRES_PER_UNIT` metres
+along every axis.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ def metres_per_unit(scenario: Scenario) -> np.ndarray:
     """Metres per workspace unit along x, y and z (float64, shape ``(3,)``)."""
     if scenario.metric_scale is not None:
         return np.asarray(scenario.metric_scale, dtype=np.float64).reshape(3)
+    if scenario.is_metric:
+        return np.ones(3)
     return np.full(3, DEFAULT_METRES_PER_UNIT)
 
 
