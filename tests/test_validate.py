@@ -1,8 +1,10 @@
-"""``ipp3d validate``: scores, selection rule, resumable log, seed guard, errors."""
+"""``ipp3d validate``: scores, selection rule, resumable log, seed guard, errors, world
+family and planner options."""
 
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -14,10 +16,15 @@ from ipp3d.evaluation.runner import run_mission
 from ipp3d.evaluation.validate import (
     LOG_DIR,
     MISSIONS_FILE,
+    PROTOCOL_FILE,
+    ScoreLog,
     Snapshot,
     SnapshotScores,
+    ValidationProtocol,
+    _tasks,
     candidates,
     check_seeds,
+    find_snapshots,
     select,
 )
 from ipp3d.mission.config import MissionConfig
@@ -25,7 +32,7 @@ from ipp3d.planners.base import make_planner
 from ipp3d.policy.network import PolicyConfig
 from ipp3d.training.ppo import PPOConfig, TrainConfig, train
 from ipp3d.training.rollout import EpisodeConfig
-from ipp3d.world import World, random_orchard
+from ipp3d.world import World, make_scenario, random_orchard
 
 SHIPPED_RECORD = (
     Path(__file__).resolve().parents[1]
@@ -180,3 +187,91 @@ def test_validate_errors_are_one_line(
     (run / LOG_DIR / "protocol.json").write_text('{"scenario": "random", "budget": 2.0}')
     assert main(["validate", str(run), *TINY_VALIDATION, "--workers", "1"]) == 2
     assert "another protocol (budget, config differ)" in capsys.readouterr().err
+
+
+# -- world family and planner options ----------------------------------------------------
+ONE_WORLD = ["--worlds", "1", "--confirm-worlds", "0", "--budget", "1", "--workers", "1",
+             "--no-progress"]  # fmt: skip
+
+
+def test_a_default_protocol_keeps_the_fingerprint_of_earlier_logs(tmp_path: Path) -> None:
+    # the protocol.json of every log written before --scenario/--planner-option existed
+    earlier = {"scenario": "random", "budget": 10.0, "config": MissionConfig(budget=10.0).to_dict()}
+    for protocol in (ValidationProtocol(), ValidationProtocol(scenario="random", options={})):
+        assert protocol.fingerprint() == earlier
+        assert json.dumps(protocol.fingerprint()) == json.dumps(earlier)  # same keys, order
+    (tmp_path / PROTOCOL_FILE).write_text(json.dumps(earlier, indent=2) + "\n")
+    ScoreLog(tmp_path, ValidationProtocol())  # resumes
+    # options enter the fingerprint only when given, as the rl config holds them
+    fp = ValidationProtocol(options={"view_bonus": 0.5, "budget_horizon": 125}).fingerprint()
+    assert fp == {**earlier, "options": {"budget_horizon": 125.0, "view_bonus": 0.5}}
+    assert ValidationProtocol(scenario="clustered").fingerprint()["scenario"] == "clustered"
+
+
+def test_scenario_and_options_reach_every_mission(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    protocol = ValidationProtocol(
+        worlds=1, confirm_worlds=0, budget=1.0, scenario="clustered", options={"view_bonus": 0.5}
+    )
+    snapshots = find_snapshots(run_dir)
+    tasks = _tasks(snapshots, protocol.set_a, protocol, ScoreLog(tmp_path / LOG_DIR, protocol))
+    assert len(tasks) == len(snapshots)
+    for snap, spec in tasks:
+        assert (spec.planner, spec.scenario, spec.budget) == ("rl", "clustered", 1.0)
+        assert spec.planner_options == {"view_bonus": 0.5, "checkpoint": str(snap.path.resolve())}
+
+    run = copy_run(run_dir, tmp_path)
+    argv = ["validate", str(run), *ONE_WORLD, "--scenario", "clustered",
+            "--planner-option", "view_bonus=0.5"]  # fmt: skip
+    assert main(argv) == 0
+    capsys.readouterr()
+    stored = json.loads((run / LOG_DIR / PROTOCOL_FILE).read_text())
+    assert (stored["scenario"], stored["options"]) == ("clustered", {"view_bonus": 0.5})
+    table = (run / "validation.md").read_text()
+    assert "`clustered` worlds" in table
+    assert "planner options `view_bonus=0.5`" in table
+    # the logged score is that of the mission flown on the clustered world with the option
+    row = read_csv(run / LOG_DIR / MISSIONS_FILE)[-1]
+    options = {"checkpoint": str(run / row["snapshot"]), "view_bonus": 0.5}
+    config = MissionConfig(budget=1.0)
+    world = World(make_scenario("clustered", 2000, config.world_config("clustered")))
+    mission = run_mission(world, make_planner("rl", options), config, (2000, 0))
+    assert float(row["discovered_pct"]) == pytest.approx(mission.mission.discovered_pct, abs=1e-5)
+
+    # a log of another family or other options is refused before any mission
+    log = (run / LOG_DIR / MISSIONS_FILE).read_bytes()
+    for args, differ in [
+        ([], "options, scenario differ"),
+        (["--scenario", "clustered"], "options differ"),
+        (["--planner-option", "view_bonus=0.5"], "scenario differ"),
+        (["--scenario", "clustered", "--planner-option", "view_bonus=0.25"], "options differ"),
+    ]:
+        assert main(["validate", str(run), *ONE_WORLD, *args]) == 2
+        err = capsys.readouterr().err
+        assert f"holds scores of another protocol ({differ})" in err, err
+        assert "scored with scenario 'clustered', planner options view_bonus=0.5" in err
+        assert len(err.strip().splitlines()) == 1
+    assert (run / LOG_DIR / MISSIONS_FILE).read_bytes() == log
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--planner-option", "checkpoint=x"], "planner option 'checkpoint'"),
+        (["--planner-option", "nope=1"], "rl.nope: unknown config key"),
+        (["--planner-option", "view_bonus=-1"], "view_bonus must be a finite number >= 0"),
+        (["--planner-option", "view_bonus"], "expected KEY=VALUE"),
+        (["--scenario", "moon"], "invalid choice"),
+    ],
+)
+def test_bad_scenario_or_planner_option_exits_2(
+    args: list[str], message: str, run_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        raise SystemExit(main(["validate", str(run_dir), *ONE_WORLD, *args]))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err
+    assert len(err.splitlines()) == 1
+    assert not (run_dir / LOG_DIR).exists()

@@ -3,6 +3,8 @@
 The protocol and the selection rule are those of :mod:`ipp3d.evaluation.validate`; the
 defaults reproduce the shipped policy's validation record (worlds 2000–2009 for every
 snapshot, the best five and the last also on 2010–2029, the best mean over 2000–2029).
+``--scenario`` and ``--planner-option`` validate on another world family or with ``rl``
+planner options; a metric family needs its own ``--budget`` and mission config.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from pathlib import Path
 
 from ipp3d.cli.common import (
     add_config_args,
+    add_scenario_arg,
     claim_out_dir,
     load_mission_config,
     out_path,
@@ -21,6 +24,7 @@ from ipp3d.cli.common import (
     positive_int,
     seed_int,
 )
+from ipp3d.cli.mission_cmd import parse_options
 from ipp3d.evaluation.validate import (
     CONFIRM_WORLDS,
     SUMMARY_FILE,
@@ -39,9 +43,16 @@ EXIT_FAILED_MISSIONS = 1
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the command."""
     p = sub.add_parser(
-        "validate", help="score a training run's snapshots on validation worlds, select one"
+        "validate",
+        help="score a training run's snapshots on validation worlds, select one",
+        description="Score every policy snapshot of RUN_DIR with the rl planner on validation "
+        "worlds and select one; resumes RUN_DIR/validation/. The defaults are the unit-cube "
+        "protocol (random worlds, budget 10); a metric world family needs its own budget and "
+        "mission config, e.g. --scenario orchard-block --budget 400 --config "
+        "configs/orchard-block.yaml.",
     )
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="training run folder")
+    add_scenario_arg(p)
     p.add_argument(
         "--worlds",
         type=positive_int,
@@ -68,7 +79,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         f"{VALIDATION_SEEDS.stop - 1} or >= {HIGH_VALIDATION_SEED0})",
     )
     p.add_argument("--trials", type=positive_int, default=1, help="trials per world")
-    p.add_argument("--budget", type=positive_float, default=VALIDATION_BUDGET)
+    p.add_argument(
+        "--budget",
+        type=positive_float,
+        default=VALIDATION_BUDGET,
+        help=f"mission budget (default {VALIDATION_BUDGET:g}, the unit-cube protocol's; it "
+        "replaces the config's budget): a metric family needs its own, e.g. --budget 400 "
+        "--config configs/orchard-block.yaml for orchard-block",
+    )
+    p.add_argument(
+        "--planner-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="rl planner config field every snapshot flies with, e.g. budget_horizon=125 "
+        "(repeatable; not checkpoint: that is each snapshot)",
+    )
     p.add_argument(
         "--workers", type=positive_int, default=os.cpu_count() or 1, help="local processes"
     )
@@ -96,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
         trials=args.trials,
         budget=args.budget,
         config=load_mission_config(args),
+        scenario=args.scenario,
+        options=parse_options(args.planner_option),
     )
     if args.select_to is not None:  # checked now, not after the whole validation
         claim_out_dir(args.select_to, "validate", flag="--select-to")

@@ -2,7 +2,10 @@
 
 The protocol (defaults, as recorded for the shipped policy): the ``rl`` planner with each
 snapshot's weights flies random-layout worlds at budget 10, one trial per world, mission
-seed ``(world_seed, trial)`` exactly as ``ipp3d benchmark`` does.
+seed ``(world_seed, trial)`` exactly as ``ipp3d benchmark`` does. Another world family
+(``scenario``, e.g. ``orchard-block`` with its own budget and mission config) and ``rl``
+planner options (``options``, e.g. ``budget_horizon``) may be given; every snapshot then
+flies with them.
 
 1. Every snapshot (``RUN_DIR/snapshots/update-NNNNN.safetensors`` and the last checkpoint)
    is scored on set A, worlds ``seed0 .. seed0 + worlds - 1`` (2000–2009).
@@ -32,7 +35,7 @@ import json
 import math
 import os
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +62,7 @@ TOP_CANDIDATES = 5
 VALIDATION_BUDGET = 10.0
 """Mission budget of the validation protocol (the test protocol's)."""
 SCENARIO = "random"
-"""Validation worlds use the random layout of the test worlds (training uses the grid)."""
+"""Default world family: the random layout of the test worlds (training uses the grid)."""
 LOG_DIR = "validation"
 """Run sub-folder of the per-mission log and its protocol."""
 MISSIONS_FILE = "missions.csv"
@@ -106,6 +109,30 @@ def check_seeds(first: int, count: int) -> None:
     )
 
 
+def rl_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` checked as ``rl`` planner options, each value as the planner's config
+    holds it (``budget_horizon=125`` is 125.0), sorted by name; ConfigError for an unknown
+    key, a bad value or ``checkpoint`` (each snapshot is the checkpoint)."""
+    from ipp3d.planners.base import planner_class
+
+    if "checkpoint" in options:
+        raise ConfigError(
+            "planner option 'checkpoint': ipp3d validate flies each snapshot of RUN_DIR as "
+            "the checkpoint; give the training run folder instead"
+        )
+    config = planner_class("rl").config_class.from_dict(dict(options), prefix="rl.").to_dict()
+    return {key: config[key] for key in sorted(options)}
+
+
+def _describe(scenario: Any, options: Any) -> str:
+    """``scenario 'random', no planner options`` as an error message names a protocol."""
+    if isinstance(options, dict) and options:
+        opts = "planner options " + ", ".join(f"{k}={json.dumps(v)}" for k, v in options.items())
+    else:
+        opts = "no planner options" if not options else f"planner options {options!r}"
+    return f"scenario {scenario!r}, {opts}"
+
+
 @dataclasses.dataclass(frozen=True)
 class ValidationProtocol:
     """Which worlds, trials and budget score the snapshots, and how many go to set B."""
@@ -117,6 +144,11 @@ class ValidationProtocol:
     trials: int = 1
     budget: float = VALIDATION_BUDGET
     config: MissionConfig = dataclasses.field(default_factory=MissionConfig)
+    scenario: str = SCENARIO
+    """World family of the validation worlds (:func:`ipp3d.world.available_families`)."""
+    options: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """``rl`` planner options every snapshot flies with (:func:`rl_options`; the
+    ``checkpoint`` is each snapshot's)."""
 
     def __post_init__(self) -> None:
         if self.worlds < 1 or self.trials < 1 or self.top < 1:
@@ -127,6 +159,8 @@ class ValidationProtocol:
             raise ConfigError(f"--budget must be a finite number > 0, got {self.budget}")
         check_mission_count(1, self.worlds + self.confirm_worlds, self.trials)
         check_seeds(self.seed0, self.worlds + self.confirm_worlds)
+        self.config.world_config(self.scenario)  # an unknown or misconfigured family fails now
+        object.__setattr__(self, "options", rl_options(self.options))
 
     @property
     def set_a(self) -> range:
@@ -139,12 +173,19 @@ class ValidationProtocol:
         return range(self.set_a.stop, self.set_a.stop + self.confirm_worlds)
 
     def fingerprint(self) -> dict[str, Any]:
-        """What scores in a log depend on besides snapshot, world and trial."""
-        return {
-            "scenario": SCENARIO,
+        """What scores in a log depend on besides snapshot, world and trial.
+
+        ``options`` is there only when some are given, so that the log of a protocol
+        without any (all logs written before options existed) keeps its fingerprint.
+        """
+        out: dict[str, Any] = {
+            "scenario": self.scenario,
             "budget": self.budget,
             "config": self.config.replace(budget=self.budget).to_dict(),
         }
+        if self.options:
+            out["options"] = dict(self.options)
+        return out
 
     def column(self, worlds: range, name: str) -> str:
         """Summary column of a world set, e.g. ``val_a_2000_2009``."""
@@ -221,13 +262,20 @@ class ScoreLog:
                 stored = json.loads(proto_path.read_text())
             except (json.JSONDecodeError, UnicodeDecodeError):
                 raise ConfigError(f"{proto_path}: corrupt protocol file") from None
-            if isinstance(stored, dict) and "config" in stored:
+            if not isinstance(stored, dict):
+                raise ConfigError(f"{proto_path}: corrupt protocol file")
+            if "config" in stored:
                 stored["config"] = canonical_config(stored["config"], proto_path)
-            diff = sorted(k for k in fingerprint if stored.get(k) != fingerprint[k])
+            # both ways: a key only the log has (its options) differs as well
+            keys = set(fingerprint) | set(stored)
+            diff = sorted(k for k in keys if stored.get(k) != fingerprint.get(k))
             if diff:
+                there = _describe(stored.get("scenario"), stored.get("options", {}))
+                here = _describe(protocol.scenario, protocol.options)
+                detail = f"; it was scored with {there}, not {here}" if there != here else ""
                 raise ConfigError(
-                    f"{folder} holds scores of another protocol ({', '.join(diff)} differ); "
-                    "move it away to validate with these settings"
+                    f"{folder} holds scores of another protocol ({', '.join(diff)} differ)"
+                    f"{detail}; move it away to validate with these settings"
                 )
         else:
             atomic_write_text(proto_path, json.dumps(fingerprint, indent=2) + "\n")
@@ -297,11 +345,13 @@ def _tasks(
     config = protocol.config.replace(budget=protocol.budget).to_dict()
     tasks = []
     for snap in snapshots:
-        options = {"checkpoint": str(snap.path.resolve())}
+        options = {**protocol.options, "checkpoint": str(snap.path.resolve())}
         for w in worlds:
             for t in range(protocol.trials):
                 if (snap.digest, w, t) not in log.rows:
-                    spec = MissionSpec("rl", w, t, SCENARIO, protocol.budget, config, options)
+                    spec = MissionSpec(
+                        "rl", w, t, protocol.scenario, protocol.budget, config, options
+                    )
                     tasks.append((snap, spec))
     return tasks
 
@@ -480,11 +530,16 @@ def table_markdown(run_dir: Path, result: ValidationResult) -> str:
     head = ["snapshot", "update", "interactions", f"A {_span(a)}"]
     if len(b):
         head += [f"B {_span(b)}", f"all {_span(everything)}"]
+    if p.options:
+        given = ", ".join(f"`{k}={json.dumps(v)}`" for k, v in p.options.items())
+        planner = f"the `rl` planner with each snapshot and the planner options {given}"
+    else:
+        planner = "the `rl` planner (argmax) with each snapshot"
     lines = [
         f"# Validation of `{run_dir.name}`",
         "",
-        f"% targets discovered by the `rl` planner (argmax) with each snapshot: "
-        f"{SCENARIO}-layout worlds, budget {p.budget:g}, {p.trials} trial(s) per world. "
+        f"% targets discovered by {planner}: "
+        f"`{p.scenario}` worlds, budget {p.budget:g}, {p.trials} trial(s) per world. "
         f"Every snapshot on A; the {p.top} best on A and the last also on B; selected: the "
         f"best mean over {_span(everything)}.",
         "",
