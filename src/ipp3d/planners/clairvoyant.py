@@ -50,7 +50,8 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from typing import NamedTuple
+import math
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from scipy import sparse
@@ -92,6 +93,14 @@ class ClairvoyantConfig(PlannerConfig):
     rings: bool = True
     """Also use the ``oracle``'s rings of views around every tree as candidates (and the
     tours of those rings valued by the true fruit as candidate plans)."""
+    standoffs: tuple[float, ...] = OracleConfig.standoffs
+    """The rings' horizontal distances from the tree surface (``oracle.standoffs``)."""
+    n_azimuths: int = OracleConfig.n_azimuths
+    """Views per ring (``oracle.n_azimuths``)."""
+    level_spacing: float = OracleConfig.level_spacing
+    """Vertical spacing of the rings (``oracle.level_spacing``)."""
+    top_clearance: float = OracleConfig.top_clearance
+    """Height of the extra ring above each tree top (``oracle.top_clearance``)."""
     max_views: int = 1500
     """Candidate views kept for the tour search (those seeing the most new fruit)."""
     per_fruit_views: int = 3
@@ -114,8 +123,26 @@ class ClairvoyantConfig(PlannerConfig):
     seed: int = 0
     """Added to the planner's random stream (another seed, another search)."""
 
+    LENGTHS: ClassVar[tuple[str, ...]] = (
+        "grid_spacing",
+        "standoffs",
+        "level_spacing",
+        "top_clearance",
+        "edge_radius",
+        "min_cost",
+    )
+
     def __post_init__(self) -> None:
-        require(0 < self.grid_spacing <= 1, "grid_spacing must be in (0, 1]")
+        require(
+            math.isfinite(self.grid_spacing) and self.grid_spacing > 0,
+            "grid_spacing must be a finite length > 0",
+        )
+        OracleConfig(  # the rings' geometry, checked as the oracle's own
+            standoffs=self.standoffs,
+            n_azimuths=self.n_azimuths,
+            level_spacing=self.level_spacing,
+            top_clearance=self.top_clearance,
+        )
         require(self.max_views >= 1, "max_views must be >= 1")
         require(self.per_fruit_views >= 0, "per_fruit_views must be >= 0")
         require(self.margin_voxels >= 0, "margin_voxels must be >= 0")
@@ -296,6 +323,10 @@ class ClairvoyantPlanner(Planner):
         )
         rings = _FruitRings(
             OracleConfig(
+                standoffs=cfg.standoffs,
+                n_azimuths=cfg.n_azimuths,
+                level_spacing=cfg.level_spacing,
+                top_clearance=cfg.top_clearance,
                 margin_voxels=cfg.margin_voxels,
                 edge_radius=cfg.edge_radius,
                 roadmap_neighbours=cfg.roadmap_neighbours,
