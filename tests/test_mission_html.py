@@ -2,11 +2,13 @@
 
 The browser test opens ``mission.html`` in the system's headless Chromium (through the
 DevTools protocol, ``scripts/screenshot_html.py``) and checks that the page draws a WebGL
-scene without JavaScript errors and that moving the slider changes what is drawn.
+scene without JavaScript errors and that moving the slider changes what is drawn (and, on
+the page of a rendered-camera mission, the camera picture).
 """
 
 from __future__ import annotations
 
+import base64
 import importlib.util
 import io
 import json
@@ -23,8 +25,19 @@ from ipp3d.cli.main import main as cli_main
 from ipp3d.evaluation.runner import MissionResult, run_mission
 from ipp3d.mission import MissionConfig
 from ipp3d.planners import make_planner
-from ipp3d.viz.html import DECIMALS, MissionRecord, mission_figure, write_mission_html
+from ipp3d.sensing.camera import SensorConfig
+from ipp3d.sensing.rendered import Frame
+from ipp3d.viz.camera import frame_thumbnail_png, thumbnail_size
+from ipp3d.viz.html import (
+    CAMERA_IMAGE_MAX_PX,
+    DECIMALS,
+    SCENE_DOMAIN_X,
+    MissionRecord,
+    mission_figure,
+    write_mission_html,
+)
 from ipp3d.world import World, random_orchard
+from ipp3d.world.generate import OrchardConfig
 from ipp3d.world.realistic import realistic_orchard
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,6 +53,13 @@ MIN_CHANGED_FRACTION = 0.002
 MIN_CANVAS_PX = 100
 PIXEL_TOLERANCE = 30
 """A pixel counts as changed when a channel differs by more than this (antialiasing)."""
+SMALL = OrchardConfig(n_trees=6, resolution=24, targets_range=(30, 40), expected_targets=35.0)
+"""A small orchard for the rendered camera: quick to render and to fly."""
+RENDERED_BUDGET = 1.0
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+DATA_URI = re.compile(r"data:image/png;base64,([A-Za-z0-9+/=]+)")
+MAX_PICTURE_BYTES = 20_000
+"""A camera picture of the page stays small (a 128 x 128 range image is a few kB)."""
 
 
 @pytest.fixture(scope="module")
@@ -62,6 +82,37 @@ def page_file(recorded, tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("html") / "mission.html"
     write_mission_html(path, record, title="greedy on random-1000")
     return path
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory: pytest.TempPathFactory) -> tuple[MissionRecord, Path]:
+    """A short mission with the rendered camera, recorded, and its page."""
+    pytest.importorskip("trimesh")
+    pytest.importorskip("embreex")
+    world = World(random_orchard(4, SMALL))
+    record = MissionRecord(world)
+    cfg = MissionConfig(
+        budget=RENDERED_BUDGET, orchard=SMALL, sensor=SensorConfig(model="rendered")
+    )
+    run_mission(world, make_planner("greedy"), cfg, seed=4, on_step=record.capture)
+    path = tmp_path_factory.mktemp("rendered") / "mission.html"
+    write_mission_html(path, record, title="greedy rendered")
+    return record, path
+
+
+def _figure_text(html: str) -> str:
+    """The page's figure (the part after plotly.js), its JSON escapes (``\\u002f``) undone."""
+    return html[html.rindex("Plotly.newPlot(") :].encode("ascii").decode("unicode_escape")
+
+
+def _pictures(text: str) -> list[bytes]:
+    return [base64.b64decode(m) for m in DATA_URI.findall(text)]
+
+
+def _png_size(png: bytes) -> tuple[int, int]:
+    assert png[:8] == PNG_SIGNATURE
+    with Image.open(io.BytesIO(png)) as im:
+        return im.size
 
 
 def _trace(fig: dict, name: str) -> int:
@@ -121,6 +172,67 @@ def test_page_is_self_contained(page_file: Path) -> None:
     figure_json = html[html.rindex("Plotly.newPlot(") :]
     assert not re.findall(r"https?:", figure_json)
     assert sorted(p.name for p in page_file.parent.iterdir()) == ["mission.html"]
+
+
+def test_rendered_mission_page_shows_one_camera_picture_per_step(rendered) -> None:
+    record, path = rendered
+    n = len(record.steps)
+    assert n > 5
+    assert all(s.camera_png is not None for s in record.steps)
+    fig = mission_figure(record)
+    (image,) = (i for i, t in enumerate(fig["data"]) if t["type"] == "image")
+    for frame in fig["frames"]:
+        assert image in frame["traces"]
+    sources = [f["data"][f["traces"].index(image)]["source"] for f in fig["frames"]]
+    assert sources == [_data_uri(s.camera_png) for s in record.steps]
+    assert fig["data"][image]["source"] == sources[-1]  # the page opens at the last step
+    assert fig["layout"]["scene"]["domain"]["x"][1] < SCENE_DOMAIN_X[1]  # room beside it
+    # the page: each step's picture once in its frame, the last one again in the data
+    pictures = _pictures(_figure_text(path.read_text(encoding="utf-8")))
+    assert len(pictures) == n + 1
+    assert pictures[0] == record.steps[-1].camera_png
+    assert pictures[1:] == [s.camera_png for s in record.steps]
+    side = min(CAMERA_IMAGE_MAX_PX, 128)  # the camera's default image is 128 x 128
+    assert {_png_size(p) for p in pictures} == {(side, side)}
+    assert max(len(p) for p in pictures) < MAX_PICTURE_BYTES
+    # the pictures differ: the camera sees different things along the path
+    assert len({s.camera_png for s in record.steps}) > 1
+
+
+def test_voxel_camera_page_has_no_camera_pictures(recorded, page_file: Path) -> None:
+    _, record = recorded
+    assert all(s.camera_png is None for s in record.steps)
+    fig = mission_figure(record)
+    assert all(t["type"] != "image" for t in fig["data"])
+    assert "xaxis2" not in fig["layout"]
+    assert "annotations" not in fig["layout"]
+    assert fig["layout"]["scene"]["domain"]["x"] == list(SCENE_DOMAIN_X)
+    assert not DATA_URI.search(_figure_text(page_file.read_text(encoding="utf-8")))
+
+
+def test_camera_thumbnails_are_capped_keeping_the_aspect() -> None:
+    height, width = 96, 200
+    rng = np.linspace(1.0, 9.0, height * width, dtype=np.float32).reshape(height, width)
+    rng[:10] = np.nan
+    instance = np.full((height, width), -1, dtype=np.int64)
+    instance[40:50, 60:80] = 3
+    frame = Frame(rng, instance, np.array([[45.0, 70.0], [20.0, 150.0]]), np.array([False, True]))
+    assert thumbnail_size(frame, CAMERA_IMAGE_MAX_PX) == (128, 61)
+    assert thumbnail_size(frame, 400) == (width, height)  # never enlarged
+    png = frame_thumbnail_png(frame, CAMERA_IMAGE_MAX_PX)
+    assert _png_size(png) == (128, 61)
+    with Image.open(io.BytesIO(png)) as im:
+        rgb = np.asarray(im.convert("RGB"), dtype=np.int16)
+    assert (rgb[:3] == 0).all()  # no return: black
+    red = (rgb[..., 0] > 170) & (rgb[..., 1] < 120) & (rgb[..., 2] < 120)
+    assert red[27:31, 40:50].mean() > 0.5  # the apple's pixels, tinted
+    with pytest.raises(ValueError, match="max_side"):
+        thumbnail_size(frame, 0)
+
+
+def _data_uri(png: bytes | None) -> str:
+    assert png is not None
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
 def test_figure_numbers_are_rounded(recorded) -> None:
@@ -231,4 +343,30 @@ def test_page_renders_and_animates_in_headless_chromium(recorded, page_file: Pat
         helper.show_step(page, middle, div)
         page.wait_until(_frame_ready(div, middle))
         assert page.evaluate(trace_len % "path so far") == middle + 1
+        assert page.errors == []
+
+
+def test_rendered_page_shows_each_steps_camera_picture_in_headless_chromium(rendered) -> None:
+    helper = _browser_helper()
+    if helper.find_chromium() is None:
+        pytest.skip(f"Chromium not installed (for this test: {helper.INSTALL_HINT})")
+    pytest.importorskip("websocket", reason="websocket-client missing: pip install -e '.[dev]'")
+    record, path = rendered
+    last = len(record.steps) - 1
+    # a step whose picture differs from the last one's, so the change is visible
+    step = next(
+        i for i, s in enumerate(record.steps) if s.camera_png != record.steps[-1].camera_png
+    )
+    div = "mission"
+    picture = f"#{div} .imagelayer image"
+    href = f"document.querySelector('{picture}').getAttribute('href')"
+    with helper.HeadlessPage() as page:
+        helper.open_mission_page(page, path, div)
+        assert page.evaluate(_frame_ready(div, last))
+        assert page.evaluate(href) == _data_uri(record.steps[last].camera_png)
+        box = page.rect(picture)
+        assert min(box["width"], box["height"]) > MIN_CANVAS_PX
+        helper.show_step(page, step, div)
+        page.wait_until(_frame_ready(div, step))
+        page.wait_until(f"{href} === '{_data_uri(record.steps[step].camera_png)}'")
         assert page.errors == []

@@ -19,8 +19,10 @@ from ipp3d.evaluation.runner import run_mission
 from ipp3d.mission.config import MissionConfig
 from ipp3d.mission.localisation import LocalisationConfig
 from ipp3d.mission.mission import Mission
+from ipp3d.online.simulated import RecordingSensor
 from ipp3d.planners import make_planner
 from ipp3d.sensing.camera import SensorConfig
+from ipp3d.sensing.models import make_sensor
 from ipp3d.sensing.rendered_config import PerceptionNoiseConfig
 from ipp3d.world.generate import OrchardConfig, random_orchard
 from ipp3d.world.pose import Pose
@@ -68,6 +70,32 @@ def test_cli_mission_flies_with_depth_images(tmp_path: Path) -> None:
     frames = sorted((out / "camera").glob("step_*.png"))
     assert len(frames) == summary["steps"] + 1  # the initial scan and every step
     assert frames[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_html_page_shows_the_camera_pictures_without_camera_frames(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    code = run_cli(["mission", "--set", "sensor.model=rendered", "--set", "orchard.n_trees=6",
+                    "--set", "orchard.resolution=24", "--seed", "4", "--budget", "0.6",
+                    "--out", str(out), "--html"])  # fmt: skip
+    assert code == 0
+    steps = json.loads((out / "summary.json").read_text())["steps"]
+    html = (out / "mission.html").read_text(encoding="utf-8")
+    figure = html[html.rindex("Plotly.newPlot(") :].encode("ascii").decode("unicode_escape")
+    # a picture per record (the initial scan and every step), the last once more at the start
+    assert figure.count('"source":"data:image/png;base64,') == steps + 2
+    assert not (out / "camera").exists()  # picture files come with --camera-frames only
+
+
+def test_recording_sensor_passes_on_the_rendered_frames() -> None:
+    """A mission logged with --mcap flies a RecordingSensor: its page still gets pictures."""
+    world = World(random_orchard(4, SMALL))
+    sensor = RecordingSensor(make_sensor(SensorConfig(model="rendered"), world), world)
+    assert sensor.last_frame is None
+    sensor.observe(world.scenario.start, np.full(world.labels.shape, UNKNOWN, dtype=np.uint8))
+    frame = sensor.last_frame
+    assert frame is not None
+    assert frame.range_m.shape == (128, 128)
+    assert RecordingSensor(make_sensor(SensorConfig(), world), world).last_frame is None
 
 
 def test_cli_refuses_noise_and_frames_without_the_rendered_model(

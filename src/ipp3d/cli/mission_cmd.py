@@ -71,7 +71,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--html",
         action="store_true",
-        help="also write mission.html: interactive 3D scene with a step slider (self-contained)",
+        help="also write mission.html: interactive 3D scene with a step slider (self-contained; "
+        "with sensor.model=rendered, also the camera picture of each step)",
     )
     p.add_argument(
         "--mcap",

@@ -13,7 +13,7 @@ the online planner, the planner service and their tests fly a simulated world.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from ipp3d.sensing.models import make_sensor
 from ipp3d.world.pose import Pose
 from ipp3d.world.voxels import FREE, UNKNOWN, voxel_centre
 from ipp3d.world.world import World
+
+if TYPE_CHECKING:
+    from ipp3d.sensing.rendered import Frame
 
 UNIT_WORKSPACE = Workspace((0.0, 0.0, 0.0), 1.0)
 """The simulator's own frame: the unit cube, one metre per workspace unit."""
@@ -71,6 +74,11 @@ class RecordingSensor:
         targets = self.world.targets[reading.visible]
         self.photos.append(SimPhoto(pose, PhotoVoxels(voxels, labels), targets))
         return reading
+
+    @property
+    def last_frame(self) -> Frame | None:
+        """The wrapped sensor's last images (None for a sensor that renders none)."""
+        return getattr(self.sensor, "last_frame", None)
 
     def take(self) -> list[SimPhoto]:
         """The photos kept since the last call (and forget them)."""

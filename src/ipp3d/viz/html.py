@@ -4,7 +4,11 @@ The page (plotly, its JavaScript embedded, so it opens without network access) s
 3D scene, which the reader rotates, zooms and pans, and a slider with a play button that
 steps through the mission: the pose and camera frustum at step ``t``, the targets found
 up to ``t``, the candidate graph of step ``t`` coloured by the GP's mean utility, and a
-2D curve of % discovered against budget spent with a marker at ``t``.
+2D curve of % discovered against budget spent with a marker at ``t``. A mission flown with
+the rendered camera (``sensor.model=rendered``) also shows, beside the 3D view, the
+camera's last picture at step ``t`` (range grey, apple pixels red, detection markers: the
+picture of :mod:`ipp3d.viz.camera`), each at most :data:`CAMERA_IMAGE_MAX_PX` pixels a
+side and embedded as a PNG data URI.
 
 Record a mission with :class:`MissionRecord` (pass :meth:`MissionRecord.capture` as
 ``on_step`` to :func:`ipp3d.evaluation.runner.run_mission`), then call
@@ -15,6 +19,9 @@ once per position (not per yaw) and the trees are compact meshes.
 
 from __future__ import annotations
 
+import base64
+import functools
+import io
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -56,6 +63,20 @@ PAGE_HEIGHT_PX = 800
 DIV_ID = "mission"
 """The id of the page's plot element (scripts reach the figure through it)."""
 SCENE_DOMAIN_X = (0.0, 0.72)
+CAMERA_SCENE_DOMAIN_X = (0.0, 0.5)
+"""The scene's share of the width on a page that also shows the camera's pictures."""
+CAMERA_DOMAIN_X = (0.52, 0.7)
+CAMERA_DOMAIN_Y = (0.42, 0.92)
+"""Where the camera picture of step t goes: between the scene and the curve."""
+CAMERA_IMAGE_MAX_PX = 128
+"""Largest side in pixels of a step's camera picture (a larger camera image is scaled
+down): a picture is a few kB of PNG, so 100 steps add well under a MB to the page."""
+CAMERA_LABEL = "camera at step t"
+CAMERA_KEY = (
+    "range: near is bright, black: no return<br>"
+    "red: apple pixels  ·  yellow circle: detection<br>cyan cross: false detection"
+)
+"""The picture's key, under it."""
 CURVE_DOMAIN_X = (0.76, 0.99)
 CURVE_DOMAIN_Y = (0.58, 0.94)
 COLOURBAR_Y = 0.4
@@ -153,6 +174,8 @@ class StepRecord:
         reachable: ``m`` bool: some yaw of the position is a legal action.
         budget_used: cost spent so far.
         steps: actions executed so far.
+        camera_png: the rendered camera's last picture (:data:`CAMERA_IMAGE_MAX_PX` at
+            most a side) as PNG bytes; None for a sensor that renders no images.
     """
 
     pose: np.ndarray
@@ -162,6 +185,7 @@ class StepRecord:
     reachable: np.ndarray
     budget_used: float
     steps: int
+    camera_png: bytes | None = None
 
     @classmethod
     def of(cls, mission: Mission) -> StepRecord:
@@ -179,6 +203,7 @@ class StepRecord:
             reachable=np.asarray(graph.legal[:n_valid].reshape(-1, n_yaws).any(axis=1)),
             budget_used=float(mission.budget_used),
             steps=int(mission.steps),
+            camera_png=_camera_png(mission),
         )
 
     @property
@@ -229,11 +254,22 @@ _SLIDER_RELEASE_JS = """
 """Page script run after the figure is drawn: works around a stuck-slider race in plotly.js."""
 
 
+def _camera_png(mission: Mission) -> bytes | None:
+    """The mission sensor's last frame as a small PNG (None: it renders no images)."""
+    frame = getattr(mission.sensor, "last_frame", None)
+    if frame is None:
+        return None
+    from ipp3d.viz.camera import frame_thumbnail_png
+
+    return frame_thumbnail_png(frame, CAMERA_IMAGE_MAX_PX)
+
+
 def write_mission_html(path: Path | str, record: MissionRecord, title: str | None = None) -> int:
     """Write the recorded mission as one self-contained interactive HTML page.
 
     ``title`` (typically "planner on world") heads the page. Returns the file's size in
-    bytes (about 4.8 MB of it is plotly's embedded JavaScript).
+    bytes (about 4.8 MB of it is plotly's embedded JavaScript; the camera's pictures, when
+    recorded, a few kB a step).
     """
     html = pio.to_html(
         mission_figure(record, title),
@@ -258,19 +294,21 @@ def mission_figure(record: MissionRecord, title: str | None = None) -> dict[str,
 
     The figure starts at the last step (the whole mission, as in ``mission.png``). A
     frame carries only the changing values of the per-step traces; plotly merges them
-    into the traces' styles.
+    into the traces' styles. When a step recorded a camera picture, an image trace (its
+    own axes, between the scene and the curve) shows each step's picture.
     """
     if not record.steps or record.sensor is None:
         raise ValueError("mission_figure: nothing recorded yet")
     world, steps = record.world, record.steps
     heading = title or world.scenario.name or "mission"
     static = [*_world_traces(world), *_path_traces(steps), *_curve_traces(steps)]
-    styles = _step_styles(world)
+    camera = _camera_size(steps)
+    styles = _step_styles(world) + ([] if camera is None else [_camera_style()])
     first = len(static)
     frames: list[dict[str, Any]] = [
         {
             "name": str(i),
-            "data": _step_data(record, i),
+            "data": _step_data(record, i) + ([] if camera is None else [_camera_data(steps[i])]),
             "traces": list(range(first, first + len(styles))),
             "layout": {"title": {"text": _title(heading, record, i)}},
         }
@@ -278,7 +316,7 @@ def mission_figure(record: MissionRecord, title: str | None = None) -> dict[str,
     ]
     last = len(steps) - 1
     dynamic = [_merged(style, d) for style, d in zip(styles, frames[last]["data"], strict=True)]
-    layout = _layout(record, heading, last)
+    layout = _layout(record, heading, last, camera)
     return {"data": static + dynamic, "layout": layout, "frames": frames}
 
 
@@ -591,6 +629,49 @@ def _step_data(record: MissionRecord, i: int) -> list[dict[str, Any]]:
     ]
 
 
+def _camera_size(steps: Sequence[StepRecord]) -> tuple[int, int] | None:
+    """``(width, height)`` of the recorded camera pictures; None when no step has one."""
+    png = next((s.camera_png for s in steps if s.camera_png is not None), None)
+    if png is None:
+        return None
+    from PIL import Image
+
+    with Image.open(io.BytesIO(png)) as im:
+        return im.size
+
+
+def _camera_style() -> dict[str, Any]:
+    """The image trace of the camera picture (its source changes with the step)."""
+    return {
+        "type": "image",
+        "xaxis": "x2",
+        "yaxis": "y2",
+        "name": CAMERA_LABEL,
+        "hoverinfo": "skip",
+    }
+
+
+def _camera_data(step: StepRecord) -> dict[str, Any]:
+    """Step ``step``'s camera picture as a data URI (a blank pixel for a step without)."""
+    png = step.camera_png if step.camera_png is not None else _blank_png()
+    return {"type": "image", "source": data_uri(png)}
+
+
+def data_uri(png: bytes) -> str:
+    """A PNG as a ``data:image/png;base64,...`` URI."""
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+
+
+@functools.cache
+def _blank_png() -> bytes:
+    """A 1 x 1 transparent PNG: the picture of a step without a camera image."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGBA", (1, 1), (0, 0, 0, 0)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
 def _frustum(pose: np.ndarray, sensor: SensorConfig) -> list[np.ndarray | None]:
     """The camera's viewing pyramid at ``pose`` (level camera, depth = its range)."""
     x, y, z, yaw = (float(v) for v in pose)
@@ -609,8 +690,14 @@ def _frustum(pose: np.ndarray, sensor: SensorConfig) -> list[np.ndarray | None]:
 
 
 # -- layout -----------------------------------------------------------------------------------
-def _layout(record: MissionRecord, heading: str, last_index: int) -> dict[str, Any]:
-    """Scene, curve axes, colour axis, legend, play buttons and the step slider."""
+def _layout(
+    record: MissionRecord,
+    heading: str,
+    last_index: int,
+    camera: tuple[int, int] | None = None,
+) -> dict[str, Any]:
+    """Scene, curve axes, colour axis, legend, play buttons and the step slider; and, for
+    camera pictures of ``camera`` = ``(width, height)`` pixels, their axes and key."""
     scenario = record.world.scenario
     top = max(MIN_CURVE_TOP, CURVE_HEADROOM * max(s.discovered_pct for s in record.steps))
     el, az = math.radians(VIEW_ELEVATION), math.radians(VIEW_AZIMUTH)
@@ -633,13 +720,15 @@ def _layout(record: MissionRecord, heading: str, last_index: int) -> dict[str, A
         }
         for i in range(n)
     ]
-    return {
+    scene_x = SCENE_DOMAIN_X if camera is None else CAMERA_SCENE_DOMAIN_X
+    left_end = SCENE_DOMAIN_X[1] if camera is None else CAMERA_DOMAIN_X[1]
+    layout: dict[str, Any] = {
         "title": {"text": _title(heading, record, last_index), "x": 0.02, "xanchor": "left"},
         "height": PAGE_HEIGHT_PX,
         "margin": {"l": 10, "r": 10, "t": 70, "b": 90},
         "uirevision": "mission",
         "scene": {
-            "domain": {"x": list(SCENE_DOMAIN_X), "y": [0.08, 1.0]},
+            "domain": {"x": list(scene_x), "y": [0.08, 1.0]},
             **_scene_axes(
                 scenario.metric_scale, scenario.workspace.extent if scenario.is_metric else None
             ),
@@ -718,13 +807,65 @@ def _layout(record: MissionRecord, heading: str, last_index: int) -> dict[str, A
             {
                 "active": last_index,
                 "x": SLIDER_X,
-                "len": round(SCENE_DOMAIN_X[1] - SLIDER_X, DECIMALS),
+                "len": round(left_end - SLIDER_X, DECIMALS),
                 "y": 0.0,
                 "yanchor": "top",
                 "pad": {"t": 20},
                 "currentvalue": {"prefix": "step ", "font": {"size": 12}},
                 "steps": slider_steps,
             }
+        ],
+    }
+    if camera is not None:
+        layout.update(_camera_layout(*camera))
+    return layout
+
+
+def _camera_layout(width: int, height: int) -> dict[str, Any]:
+    """Hidden axes holding the camera picture (pixels square, row 0 at the top), its
+    title above and its key below."""
+    hidden = {"showgrid": False, "zeroline": False, "showticklabels": False, "ticks": ""}
+    centre = round(sum(CAMERA_DOMAIN_X) / 2, DECIMALS)
+    return {
+        "xaxis2": {
+            **hidden,
+            "domain": list(CAMERA_DOMAIN_X),
+            "anchor": "y2",
+            "range": [-0.5, width - 0.5],
+            "constrain": "domain",
+        },
+        "yaxis2": {
+            **hidden,
+            "domain": list(CAMERA_DOMAIN_Y),
+            "anchor": "x2",
+            "range": [height - 0.5, -0.5],
+            "scaleanchor": "x2",
+            "constrain": "domain",
+        },
+        "annotations": [
+            {
+                "text": f"<b>{CAMERA_LABEL}</b>",
+                "xref": "paper",
+                "yref": "paper",
+                "x": centre,
+                "y": CAMERA_DOMAIN_Y[1],
+                "xanchor": "center",
+                "yanchor": "bottom",
+                "showarrow": False,
+                "font": {"size": 12},
+            },
+            {
+                "text": CAMERA_KEY,
+                "xref": "paper",
+                "yref": "paper",
+                "x": centre,
+                "y": CAMERA_DOMAIN_Y[0],
+                "xanchor": "center",
+                "yanchor": "top",
+                "showarrow": False,
+                "align": "center",
+                "font": {"size": 11},
+            },
         ],
     }
 
