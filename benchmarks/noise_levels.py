@@ -10,7 +10,12 @@ and its standard error over worlds), beside the false detections, collisions, fi
 position error and map agreement.
 
     .venv/bin/python benchmarks/noise_levels.py [--planners greedy,random,rl] [--worlds 5]
-        [--budget 10] [--scenario random] [--out bench/noise-levels]
+        [--budget 10] [--scenario random] [--seed0 1000] [--trials 1]
+        [--config configs/realistic-orchard-metric.yaml] [--out bench/noise-levels]
+
+``--config`` is a mission YAML (its sensor's range and field of view are kept; the levels
+set the sensor model and the noise); ``--budget`` then defaults to the config's. Pairs
+are per world and trial.
 
 A planner may carry options in brackets, ``rl[model=dynamic-k20]`` or
 ``mcts[step_time=0.1]`` (several separated by ``;``).
@@ -32,17 +37,16 @@ from tqdm import tqdm
 from ipp3d.evaluation.runner import run_mission
 from ipp3d.io import atomic_write_text, write_csv
 from ipp3d.mission import MissionConfig
-from ipp3d.mission.localisation import DRIFT_LEVELS, LocalisationConfig
+from ipp3d.mission.localisation import DRIFT_LEVELS
 from ipp3d.planners import make_planner
 from ipp3d.seeding import TEST_SEED0
-from ipp3d.sensing.camera import SensorConfig
 from ipp3d.sensing.rendered_config import NOISE_LEVELS, PerceptionNoiseConfig
 from ipp3d.world import World, make_scenario
 
 LEVELS = ("voxel", "none", "moderate", "strong")
 """``voxel``: the default voxel camera; the others: the rendered camera at that noise."""
 COLUMNS = (
-    "planner", "level", "world", "discovered_pct", "targets_found", "steps", "budget_used",
+    "planner", "level", "world", "trial", "discovered_pct", "targets_found", "steps", "budget_used",
     "detections",
     "false_detections", "collisions", "final_position_error_m", "map_occupied_iou",
     "map_free_wrong",
@@ -53,8 +57,23 @@ def level_config(base: MissionConfig, level: str) -> MissionConfig:
     """The mission config of one noise level."""
     if level == "voxel":
         return base
-    sensor = SensorConfig(model="rendered", noise=PerceptionNoiseConfig(**NOISE_LEVELS[level]))
-    return base.replace(sensor=sensor, localisation=LocalisationConfig(**DRIFT_LEVELS[level]))
+    noise = PerceptionNoiseConfig(**NOISE_LEVELS[level])
+    sensor = base.sensor.replace(model="rendered", noise=noise)
+    rates = {"position_sigma_m": 0.0, "yaw_sigma_rad": 0.0, **DRIFT_LEVELS[level]}
+    drift = base.localisation.replace(**rates)  # the level's drift; clearance_sigmas kept
+    return base.replace(sensor=sensor, localisation=drift)
+
+
+def split_planners(text: str) -> list[str]:
+    """The planner specs of ``--planners``: split at the commas outside brackets."""
+    specs, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += {"[": 1, "]": -1}.get(ch, 0)
+        if ch == "," and depth == 0:
+            specs.append(text[start:i])
+            start = i + 1
+    specs.append(text[start:])
+    return [s.strip() for s in specs if s.strip()]
 
 
 def parse_planner(spec: str) -> tuple[str, dict[str, object]]:
@@ -64,7 +83,7 @@ def parse_planner(spec: str) -> tuple[str, dict[str, object]]:
     name, _, rest = spec.partition("[")
     options: dict[str, object] = {}
     if rest:
-        for item in rest.rstrip("]").split(";"):
+        for item in rest.removesuffix("]").split(";"):
             key, _, value = item.partition("=")
             options[key.strip()] = yaml.safe_load(value)
     return name.strip(), options
@@ -74,24 +93,37 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--planners", default="greedy,random,rl")
     ap.add_argument("--worlds", type=int, default=5)
-    ap.add_argument("--budget", type=float, default=10.0)
+    ap.add_argument("--budget", type=float, default=None, help="default: the config's, or 10")
     ap.add_argument("--scenario", default="random")
+    ap.add_argument("--seed0", type=int, default=TEST_SEED0, help="first world seed")
+    ap.add_argument("--trials", type=int, default=1, help="missions per world (mission seeds)")
+    ap.add_argument("--config", type=Path, default=None, help="mission config YAML")
+    ap.add_argument(
+        "--levels", default=",".join(LEVELS), help="levels to fly (of: voxel, none, ...)"
+    )
     ap.add_argument("--out", type=Path, default=Path("bench/noise-levels"))
     args = ap.parse_args()
-    planners = args.planners.split(",")
+    levels = [lv for lv in args.levels.split(",") if lv]
+    unknown = sorted(set(levels) - set(LEVELS))
+    if unknown or "none" not in levels:
+        ap.error(f"--levels: {unknown or 'none'} (levels: {', '.join(LEVELS)}; 'none' is needed)")
+    planners = split_planners(args.planners)
     specs = {p: parse_planner(p) for p in planners}
-    base = MissionConfig(budget=args.budget)
-    worlds = [TEST_SEED0 + w for w in range(args.worlds)]
+    base = MissionConfig.from_yaml(args.config) if args.config else MissionConfig(budget=10.0)
+    if args.budget is not None:
+        base = base.replace(budget=args.budget)
+    worlds = [args.seed0 + w for w in range(args.worlds)]
+    units = [(w, t) for w in worlds for t in range(args.trials)]
     rows: list[dict[str, object]] = []
-    jobs = [(p, lv, w) for p in planners for lv in LEVELS for w in worlds]
-    for planner_name, level, seed in tqdm(jobs, desc="missions", unit="mission"):
+    jobs = [(p, lv, u) for p in planners for lv in levels for u in units]
+    for planner_name, level, (seed, trial) in tqdm(jobs, desc="missions", unit="mission"):
         world = World(make_scenario(args.scenario, seed))
         name, options = specs[planner_name]
         result = run_mission(world, make_planner(name, options), level_config(base, level),
-                             seed=(seed, 0))  # fmt: skip
+                             seed=(seed, trial))  # fmt: skip
         s = result.summary()
         rows.append({
-            "planner": planner_name, "level": level, "world": seed,
+            "planner": planner_name, "level": level, "world": seed, "trial": trial,
             "discovered_pct": s["discovered_pct"], "targets_found": s["targets_found"],
             "steps": s["steps"], "budget_used": s["budget_used"],
             "detections": s.get("detections", ""),
@@ -104,24 +136,30 @@ def main() -> None:
     write_csv(args.out / "missions.csv", COLUMNS, rows)
 
     def values(planner: str, level: str, key: str) -> np.ndarray:
-        got = {r["world"]: r[key] for r in rows if r["planner"] == planner and r["level"] == level}
-        return np.array([float(got[w]) if got[w] != "" else np.nan for w in worlds])
+        got = {
+            (r["world"], r["trial"]): r[key]
+            for r in rows
+            if r["planner"] == planner and r["level"] == level
+        }
+        return np.array([float(got[u]) if got[u] != "" else np.nan for u in units])
 
+    trials = "one trial" if args.trials == 1 else f"{args.trials} trials per world"
+    pairs = "world" if args.trials == 1 else "world and trial"
     lines = [
         f"# Noise levels ({args.scenario}, worlds {worlds[0]}-{worlds[-1]}, budget "
-        f"{args.budget:g}, one trial)",
+        f"{base.budget:g}, {trials})",
         "",
         "Drop: the planner's discovered % at the level minus its noise-free rendered figure,",
-        "paired per world (mean +- standard error over worlds).",
+        f"paired per {pairs} (mean +- standard error over the {len(units)} pairs).",
         "",
         "| planner | level | discovered % | drop (pp) | steps | false det. | collisions | "
         "final pos. error m | map IoU | free wrong |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    n = len(worlds)
+    n = len(units)
     for planner in planners:
         clean = values(planner, "none", "discovered_pct")
-        for level in LEVELS:
+        for level in levels:
             found = values(planner, level, "discovered_pct")
             diff = found - clean
             se = float(diff.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0

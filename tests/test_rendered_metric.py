@@ -11,8 +11,9 @@ pytest.importorskip("embreex")
 
 from ipp3d.belief.logodds import LogOddsGrid
 from ipp3d.belief.occupancy import BeliefMap
+from ipp3d.errors import ConfigError
 from ipp3d.mission import Mission, MissionConfig
-from ipp3d.mission.localisation import LocalisationConfig, PoseDrift
+from ipp3d.mission.localisation import MAX_EXTRA_CLEARANCE_VOXELS, LocalisationConfig, PoseDrift
 from ipp3d.planners import make_planner
 from ipp3d.sensing.camera import SensorConfig
 from ipp3d.sensing.rendered import RenderedCamera
@@ -145,3 +146,38 @@ def test_a_noisy_drifting_rendered_mission_flies_an_orchard_block() -> None:
     np.testing.assert_array_equal(np.asarray(a.path), np.asarray(b.path))
     assert a.targets_found == b.targets_found
     assert a.budget_used <= config.budget + 1e-9
+
+
+def test_clearance_grows_with_the_reported_drift() -> None:
+    cfg = LocalisationConfig(position_sigma_m=0.1, clearance_sigmas=2.0)
+    drift = PoseDrift(cfg, np.ones(3), np.random.default_rng(0), np.array(EXTENT))
+    assert drift.clearance_voxels(10.0) == 0
+    drift.fly(np.array([25.0, 0.0, 0.0]))  # sigma 0.5 m: 1 m at two sigmas, 10 voxels
+    assert drift.flown_m == pytest.approx(25.0)
+    assert drift.clearance_voxels(1.0) == 1
+    assert drift.clearance_voxels(4.0) == 4
+    assert drift.clearance_voxels(10.0) == MAX_EXTRA_CLEARANCE_VOXELS  # capped
+
+
+def test_a_drifting_mission_widens_its_graph_margin() -> None:
+    base = MissionConfig(budget=3.0)
+    sensor = base.sensor.replace(model="rendered", rendered=RenderedConfig(width=32, height=32))
+    drift = LocalisationConfig(position_sigma_m=0.15, clearance_sigmas=2.0)
+    world = World(make_scenario("random", 2000))
+    mission = Mission(world, base.replace(sensor=sensor, localisation=drift), seed=1)
+    planner = make_planner("greedy")
+    planner.reset(mission, np.random.default_rng(1))
+    margins = []
+    while not planner.finished(mission):
+        mission.step(planner.plan(mission))
+        margins.append(mission.graph_builder.sampler.margin)
+    assert margins[0] >= base.graph.margin_voxels
+    assert margins[-1] > margins[0]  # 2 x 0.15 m x sqrt(about 150 m) is about 4 voxels of 1 m
+    assert margins == sorted(margins)
+    with pytest.raises(ConfigError, match="dynamic graph"):
+        Mission(
+            world,
+            base.replace(
+                sensor=sensor, localisation=drift, graph=base.graph.replace(kind="global")
+            ),
+        )

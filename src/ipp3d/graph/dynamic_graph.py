@@ -179,6 +179,11 @@ class GraphBuilder:
         )
         """The graph's position sampler (search planners simulate graphs with their own)."""
 
+    def set_extra_margin(self, voxels: int) -> None:
+        """Keep ``margin_voxels + voxels`` from known obstacles from now on (a drifting
+        robot's growing clearance, :class:`~ipp3d.mission.localisation.PoseDrift`)."""
+        self.sampler.margin = self.config.margin_voxels + int(voxels)
+
     def sample_positions(
         self, belief: np.ndarray, position: np.ndarray, rng: np.random.Generator
     ) -> np.ndarray:

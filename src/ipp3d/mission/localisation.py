@@ -36,16 +36,31 @@ class LocalisationConfig(Config):
     yaw_sigma_rad: float = 0.0
     """Heading drift in radians per square-root metre flown (0.005 gives 0.05 rad,
     about 3 degrees, after 100 m)."""
+    clearance_sigmas: float = 0.0
+    """Extra clearance from known obstacles, in standard deviations of the position
+    drift: after ``L`` metres flown the dynamic graph keeps ``margin_voxels`` plus
+    ``clearance_sigmas * position_sigma_m * sqrt(L)`` metres (in whole voxels, at most
+    :data:`MAX_EXTRA_CLEARANCE_VOXELS`) from them, as a robot inflates its map by its
+    estimator's reported uncertainty. The robot knows the drift's rate, never the drift
+    itself. 0 (the default) keeps the margin fixed."""
 
     def __post_init__(self) -> None:
         require(self.position_sigma_m >= 0, "position_sigma_m must be >= 0")
         require(self.yaw_sigma_rad >= 0, "yaw_sigma_rad must be >= 0")
+        require(
+            math.isfinite(self.clearance_sigmas) and self.clearance_sigmas >= 0,
+            "clearance_sigmas must be a finite number >= 0",
+        )
 
     @property
     def enabled(self) -> bool:
         """Whether the pose drifts at all."""
         return self.position_sigma_m > 0 or self.yaw_sigma_rad > 0
 
+
+MAX_EXTRA_CLEARANCE_VOXELS = 8
+"""Most voxels ``clearance_sigmas`` adds to the graph's margin: beyond it the robot would
+see every gap between trees closed and could only hover."""
 
 DRIFT_LEVELS: dict[str, dict[str, float]] = {
     "none": {},
@@ -101,6 +116,13 @@ class PoseDrift:
         """Where the robot really is when it believes it is at ``believed``."""
         p = np.clip(believed.position + self.offset, 0.0, self.upper)
         return Pose(float(p[0]), float(p[1]), float(p[2]), wrap_yaw(believed.yaw + self.yaw_offset))
+
+    def clearance_voxels(self, voxels_per_m: float) -> int:
+        """Voxels of extra clearance the drift's reported uncertainty asks for now
+        (``LocalisationConfig.clearance_sigmas``)."""
+        cfg = self.config
+        metres = cfg.clearance_sigmas * cfg.position_sigma_m * math.sqrt(self.flown_m)
+        return min(math.ceil(metres * voxels_per_m - 1e-9), MAX_EXTRA_CLEARANCE_VOXELS)
 
     @property
     def position_error_m(self) -> float:

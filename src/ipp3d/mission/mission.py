@@ -123,6 +123,10 @@ class Mission:
                 self.rng,
                 world.workspace.upper,
             )
+            if config.localisation.clearance_sigmas > 0 and config.graph.kind != "dynamic":
+                raise ConfigError(
+                    "localisation.clearance_sigmas needs the dynamic graph (graph.kind: dynamic)"
+                )
         scan: list[Photo] = []
         if config.initial_scan:
             pose = self.pose
@@ -498,6 +502,10 @@ class Mission:
 
     def _refresh_graph(self) -> tuple[float, float]:
         t0 = time.perf_counter()
+        if self.drift is not None and self.config.localisation.clearance_sigmas > 0:
+            voxels_per_m = self.world.workspace.scale / float(self.drift.scale.min())
+            extra = self.drift.clearance_voxels(voxels_per_m)
+            self.graph_builder.set_extra_margin(extra)  # type: ignore[attr-defined]
         self.graph: DynamicGraph = self.graph_builder.build(
             self.belief.labels, self.pose, self.remaining_budget, self.rng
         )
