@@ -2,7 +2,9 @@
 
     .venv/bin/python experiments/scripts/test_runs.py [--out experiments/results/test-runs]
 
-Scans every benchmark folder (a ``protocol.json`` beside a ``missions.csv``) under the
+Scans every benchmark folder (a ``protocol.json`` beside a ``missions.csv``) and every
+noise-levels folder (``benchmarks/noise_levels.py``: a ``noise_levels.md`` beside a
+``missions.csv`` with a ``level`` column; each planner and level is one run) under the
 given roots and keeps those measured on evaluation worlds (first world seed below
 100,000 and outside the selection range 2000-2029). For each version of each folder's
 ``missions.csv`` in the git history (a folder re-run and committed again counts once per
@@ -107,8 +109,73 @@ def is_test(seed0: int) -> bool:
     return seed0 < EVALUATION_LIMIT and seed0 not in SELECTION_SEEDS
 
 
-def records(roots: list[Path]) -> list[dict[str, object]]:
+def summary(per_world: dict[int, list[float]]) -> tuple[int, int, float, float]:
+    """Worlds, trials per world, mean over worlds and its standard error."""
+    means = [sum(v) / len(v) for v in per_world.values()]
+    n = len(means)
+    mean = sum(means) / n
+    sem = math.sqrt(sum((m - mean) ** 2 for m in means) / (n - 1) / n) if n > 1 else math.nan
+    return n, max(len(v) for v in per_world.values()), mean, sem
+
+
+NOISE_TITLE = re.compile(r"^# Noise levels \(([^,]+),")
+"""The scenario in the first line of a ``noise_levels.md``."""
+
+
+def noise_records(roots: list[Path]) -> list[dict[str, object]]:
+    """The runs of every committed version of every noise-levels folder."""
     out: list[dict[str, object]] = []
+    for root in roots:
+        for md in sorted(root.rglob("noise_levels.md")):
+            folder = md.parent
+            if not (folder / "missions.csv").is_file():
+                continue
+            for commit, date, path in versions((folder / "missions.csv").relative_to(ROOT)):
+                try:
+                    title = git("show", f"{commit}:{Path(path).parent / 'noise_levels.md'}")
+                except subprocess.CalledProcessError:
+                    continue
+                m = NOISE_TITLE.match(title)
+                scenario = m.group(1) if m else "?"
+                groups: dict[tuple[str, str], dict[int, list[float]]] = defaultdict(
+                    lambda: defaultdict(list)
+                )
+                for r in rows_at(commit, path):
+                    groups[(r["planner"], r["level"])][int(r["world"])].append(
+                        float(r["discovered_pct"])
+                    )
+                for (spec, level), per_world in groups.items():
+                    if not is_test(min(per_world)):
+                        continue
+                    name, _, rest = spec.partition("[")
+                    opts = rest.removesuffix("]").replace(";", ", ")
+                    if name == "rl" and "model=" not in opts:
+                        opts = ", ".join(
+                            o for o in (opts, f"model={default_model(commit)} (default then)") if o
+                        )
+                    n, trials, mean, sem = summary(per_world)
+                    out.append(
+                        {
+                            "date": date,
+                            "commit": commit[:7],
+                            "folder": str(folder.relative_to(ROOT)),
+                            "scenario": f"{scenario} ({level} camera noise)"
+                            if level != "voxel"
+                            else f"{scenario} (voxel camera)",
+                            "planner": name,
+                            "options": opts,
+                            "worlds": n,
+                            "trials": trials,
+                            "missions": sum(len(v) for v in per_world.values()),
+                            "discovered_pct": round(mean, 2),
+                            "sem_over_worlds": round(sem, 2),
+                        }
+                    )
+    return out
+
+
+def records(roots: list[Path]) -> list[dict[str, object]]:
+    out: list[dict[str, object]] = noise_records(roots)
     for root in roots:
         for proto_file in sorted(root.rglob("protocol.json")):
             folder = proto_file.parent
