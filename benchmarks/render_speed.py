@@ -10,7 +10,7 @@
    decision), for each image size of ``--step-sides``. Goal: <= 3x.
 
     .venv/bin/python benchmarks/render_speed.py [--worlds 2] [--budget 4]
-        [--scenario random|realistic-orchard] [--step-sides 128,64] [--out bench/render-speed]
+        [--scenario random|realistic-orchard] [--step-sides 128,96,64] [--out bench/render-speed]
 
 Writes ``render_speed.csv`` and ``render_speed.md`` to ``--out``.
 """
@@ -71,7 +71,7 @@ def main() -> None:
     ap.add_argument("--worlds", type=int, default=2)
     ap.add_argument("--budget", type=float, default=4.0)
     ap.add_argument("--scenario", default="random", choices=["random", "realistic-orchard"])
-    ap.add_argument("--step-sides", default="128,64", help="image sides of the step rows")
+    ap.add_argument("--step-sides", default="128,96,64", help="image sides of the step rows")
     ap.add_argument("--out", type=Path, default=Path("bench/render-speed"))
     args = ap.parse_args()
     pin_one_core()
