@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 import ipp3d.mission.gym_env  # noqa: F401  (registers the env)
 import ipp3d.mission.gym_env as gym_env
-from ipp3d.errors import ScenarioError
+from ipp3d.errors import ConfigError, ScenarioError
 from ipp3d.mission import MissionConfig
 
 
@@ -177,3 +177,24 @@ def test_huge_integer_in_scenario_file(tmp_path: Path) -> None:
     bad.write_text('{"resolution": 50, "expected_targets": 1' + "0" * 400 + "}")
     with pytest.raises(ScenarioError):
         gym.make("ipp3d/DynamicGraphIPP-v0", scenario_file=str(bad))
+
+
+def test_the_budget_window_shows_what_the_planner_is_shown() -> None:
+    """With ``budget_horizon`` the env's node features are the planner's under
+    ``rl.budget_horizon`` (training sees what flying sees), and differ from the whole
+    budget's while more than the window remains."""
+    from ipp3d.policy.inputs import observe
+    from ipp3d.training.rollout import EpisodeConfig
+
+    env = gym_env.DynamicGraphIPPEnv(scenario="random", budget_range=(6.0, 6.0), budget_horizon=2.0)
+    whole = gym_env.DynamicGraphIPPEnv(scenario="random", budget_range=(6.0, 6.0))
+    obs, _ = env.reset(seed=5)
+    obs_whole, _ = whole.reset(seed=5)
+    assert env.mission is not None
+    np.testing.assert_array_equal(obs["nodes"], observe(env.mission, horizon=2.0).nodes)
+    assert not np.array_equal(obs["nodes"], obs_whole["nodes"])
+    np.testing.assert_array_equal(obs["action_mask"], obs_whole["action_mask"])
+    with pytest.raises(ConfigError, match="budget_horizon"):
+        gym_env.DynamicGraphIPPEnv(budget_horizon=0.0)
+    with pytest.raises(ConfigError, match="budget_horizon"):
+        EpisodeConfig(budget_horizon=-1.0)

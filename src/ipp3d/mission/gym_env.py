@@ -9,6 +9,7 @@ Importing this module registers ``ipp3d/DynamicGraphIPP-v0``::
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -85,10 +86,18 @@ class DynamicGraphIPPEnv(gym.Env):
         budget_range: tuple[float, float] = (7.0, 9.0),
         world_seed: int | None = None,
         scenario_file: str | None = None,
+        budget_horizon: float | None = None,
     ) -> None:
         lo, hi = budget_range
         if not 0 < lo <= hi <= MAX_BUDGET:
             raise ConfigError(f"budget_range must satisfy 0 < low <= high, got {budget_range}")
+        if budget_horizon is not None and not (
+            math.isfinite(budget_horizon) and budget_horizon > 0
+        ):
+            raise ConfigError(f"budget_horizon must be null or > 0, got {budget_horizon}")
+        self.budget_horizon = budget_horizon
+        """The node features show the budget through a window of this many metres, as
+        ``rl.budget_horizon`` does (None: the whole budget)."""
         self.scenario = scenario
         self.config = config or MissionConfig()
         mu_th = self.config.reward.mu_th
@@ -149,6 +158,7 @@ class DynamicGraphIPPEnv(gym.Env):
             m.budget,
             view=m.graph_view,
             unit=length_unit(m.config.sensor),
+            horizon=self.budget_horizon,
         )
         return {
             "nodes": nodes,

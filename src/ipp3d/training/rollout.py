@@ -16,6 +16,7 @@ exactly.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple, Protocol
 
 import gymnasium as gym
@@ -58,6 +59,9 @@ class EpisodeConfig(Config):
     """Upper end of the uniform episode budget."""
     max_steps: int = 256
     """Episodes are truncated after this many actions."""
+    budget_horizon: float | None = None
+    """Show the policy the budget through a window of this many metres, as the planner's
+    ``rl.budget_horizon`` does when it flies (None: the whole budget, the paper)."""
 
     def __post_init__(self) -> None:
         families = scenario_families(self.layout)
@@ -69,6 +73,11 @@ class EpisodeConfig(Config):
         require(len(set(families)) == len(families), f"layout: {self.layout!r} repeats a family")
         require(0 < self.budget_low <= self.budget_high, "need 0 < budget_low <= budget_high")
         require(self.max_steps >= 1, "max_steps must be >= 1")
+        require(
+            self.budget_horizon is None
+            or (math.isfinite(self.budget_horizon) and self.budget_horizon > 0),
+            "budget_horizon must be null or a finite length > 0",
+        )
 
 
 def policy_observation(obs: EnvObs) -> Observation:
@@ -109,6 +118,7 @@ class TrainingEnvFactory:
             scenario=ep.layout,
             config=self.mission.replace(max_steps=ep.max_steps),
             budget_range=(ep.budget_low, ep.budget_high),
+            budget_horizon=ep.budget_horizon,
         )
 
 
