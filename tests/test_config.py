@@ -537,9 +537,13 @@ def test_shipped_configs_load():
     }
     for name in sorted(mission_configs):
         assert MissionConfig.from_yaml(root / "configs" / name)
+    noise = sorted((root / "experiments/configs/noise").glob("*.yaml"))  # mission configs
+    assert noise
+    for path in noise:
+        assert MissionConfig.from_yaml(path)
     training = [
         *sorted(p for p in (root / "configs").glob("*.yaml") if p.name not in mission_configs),
-        *sorted((root / "experiments/configs").glob("*/*.yaml")),
+        *sorted(p for p in (root / "experiments/configs").glob("*/*.yaml") if p not in noise),
         *sorted((root / "src/ipp3d/models").glob("*/config.yaml")),
         *sorted((root / "experiments/models").glob("*/config.yaml")),
     ]
