@@ -24,6 +24,7 @@ from ipp3d.evaluation.validate import (
     _tasks,
     candidates,
     check_seeds,
+    every_nth,
     find_snapshots,
     select,
 )
@@ -275,3 +276,25 @@ def test_bad_scenario_or_planner_option_exits_2(
     assert message in err
     assert len(err.splitlines()) == 1
     assert not (run_dir / LOG_DIR).exists()
+
+
+def test_every_nth_keeps_the_first_of_each_stride_and_the_last(tmp_path: Path) -> None:
+    snaps = [Snapshot(tmp_path / f"u{i}", f"u{i}", i, i * 10, f"d{i}") for i in range(7)]
+    assert [s.update for s in every_nth(snaps, 1)] == list(range(7))
+    assert [s.update for s in every_nth(snaps, 3)] == [0, 3, 6]
+    assert [s.update for s in every_nth(snaps, 4)] == [0, 4, 6]
+    assert [s.update for s in every_nth(snaps[:1], 5)] == [0]
+    # the picks stay put as more snapshots arrive
+    assert [s.update for s in every_nth(snaps[:5], 3)] == [0, 3, 4]
+    with pytest.raises(ConfigError, match="every"):
+        every_nth(snaps, 0)
+
+
+def test_validate_every_scores_a_subset(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = copy_run(run_dir, tmp_path)
+    assert main(["validate", str(run), *TINY_VALIDATION, "--workers", "1", "--every", "5"]) == 0
+    capsys.readouterr()
+    # two snapshots (updates 1, 2): the first and the last are both kept
+    assert [r["update"] for r in read_csv(run / "validation.csv")] == ["1", "2"]

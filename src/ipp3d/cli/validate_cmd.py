@@ -96,6 +96,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(repeatable; not checkpoint: that is each snapshot)",
     )
     p.add_argument(
+        "--every",
+        type=positive_int,
+        default=1,
+        help="score only every N-th snapshot (in update order) and the last (default 1: all)",
+    )
+    p.add_argument(
         "--workers", type=positive_int, default=os.cpu_count() or 1, help="local processes"
     )
     p.add_argument(
@@ -128,7 +134,11 @@ def run(args: argparse.Namespace) -> int:
     if args.select_to is not None:  # checked now, not after the whole validation
         claim_out_dir(args.select_to, "validate", flag="--select-to")
     result = validate_run(
-        args.run_dir, protocol, workers=args.workers, progress=not args.no_progress
+        args.run_dir,
+        protocol,
+        workers=args.workers,
+        progress=not args.no_progress,
+        every=args.every,
     )
     print((args.run_dir / TABLE_FILE).read_text(), end="")
     print(f"results in {args.run_dir}/ ({SUMMARY_FILE}, {TABLE_FILE}, validation/)")

@@ -433,17 +433,35 @@ class ValidationResult:
     """Error messages of missions that failed (not logged: a rerun retries them)."""
 
 
+def every_nth(snapshots: Sequence[Snapshot], every: int) -> list[Snapshot]:
+    """The first of every ``every`` snapshots (in update order) and the last one.
+
+    Positions, not update numbers, so that a run's snapshots keep their picks while more
+    of them arrive; a run checkpointed every few minutes can so be scored as it trains
+    at a fraction of the cost."""
+    if every < 1:
+        raise ConfigError(f"every must be an integer >= 1, got {every}")
+    picked = [s for i, s in enumerate(snapshots) if i % every == 0]
+    if snapshots and snapshots[-1] is not picked[-1]:
+        picked.append(snapshots[-1])
+    return picked
+
+
 def validate_run(
     run_dir: Path,
     protocol: ValidationProtocol,
     workers: int = 1,
     progress: bool = True,
+    every: int = 1,
 ) -> ValidationResult:
-    """Score ``run_dir``'s snapshots (resuming its log), select one, write the summary."""
+    """Score ``run_dir``'s snapshots (resuming its log), select one, write the summary.
+
+    ``every`` > 1 scores only every ``every``-th snapshot and the last (:func:`every_nth`);
+    the selection is then among those."""
     from tqdm import tqdm
 
     run_dir = Path(run_dir)
-    snapshots = find_snapshots(run_dir)
+    snapshots = every_nth(find_snapshots(run_dir), every)
     log = ScoreLog(run_dir / LOG_DIR, protocol)
     failures: list[str] = []
 
