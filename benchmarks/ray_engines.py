@@ -1,0 +1,157 @@
+"""Ray engines for the rendered camera: embreex (the one ipp3d uses) against Open3D.
+
+Traces the same 128 x 128 camera rays (the rendered camera's pixel directions, up to its
+range) from the poses of a greedy mission on random test worlds, through each engine on
+one thread of one core, interleaved pose by pose so that both see the same machine
+load. Open3D (``open3d.t.geometry.RaycastingScene``) is not a dependency of ipp3d: its
+rows appear only where it can be imported (``pip install open3d``; its wheel is about
+400 MB and needs the system's libusb). The ratio is each engine's median time per image
+over embreex's.
+
+    .venv/bin/python benchmarks/ray_engines.py [--worlds 2] [--budget 4] [--out bench/ray-engines]
+
+Writes ``ray_engines.csv`` and ``ray_engines.md`` to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from importlib.metadata import version as package_version
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np
+from tqdm import tqdm
+
+from ipp3d.io import atomic_write_text, write_csv
+from ipp3d.mission import Mission, MissionConfig
+from ipp3d.planners import make_planner
+from ipp3d.seeding import TEST_SEED0
+from ipp3d.sensing.camera import SensorConfig
+from ipp3d.sensing.rendered import RenderedCamera
+from ipp3d.sensing.rendered_config import RenderedConfig
+from ipp3d.world import World, make_scenario
+from ipp3d.world.pose import Pose
+
+IMAGE_SIDE = 128
+"""Pixels per image side."""
+REPEATS = 3
+"""Times each pose's image is traced by each engine."""
+COLUMNS = ("engine", "images", "rays_per_image", "median_ms", "ratio", "hit_fraction")
+
+
+def pin_one_core() -> None:
+    """Run on one CPU (where the OS allows it), so the figures are single-core ones."""
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def greedy_poses(world: World, config: MissionConfig, seed: int) -> list[Pose]:
+    """The poses a greedy mission takes its photos from."""
+    mission = Mission(world, config, seed=seed)
+    planner = make_planner("greedy")
+    planner.reset(mission, np.random.default_rng(seed))
+    while not planner.finished(mission):
+        mission.step(planner.plan(mission))
+    return list(mission.observation_poses)
+
+
+def open3d_scene(triangles: np.ndarray):
+    """An Open3D raycasting scene of the triangles, or None without Open3D."""
+    try:
+        import open3d as o3d
+    except ImportError:
+        return None
+    verts = np.ascontiguousarray(triangles.reshape(-1, 3), dtype=np.float32)
+    faces = np.arange(len(verts), dtype=np.uint32).reshape(-1, 3)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(faces))
+    return scene
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--worlds", type=int, default=2)
+    ap.add_argument("--budget", type=float, default=4.0)
+    ap.add_argument("--out", type=Path, default=Path("bench/ray-engines"))
+    args = ap.parse_args()
+    pin_one_core()
+
+    sensor = SensorConfig(
+        model="rendered", rendered=RenderedConfig(width=IMAGE_SIDE, height=IMAGE_SIDE)
+    )
+    times: dict[str, list[float]] = {"embreex": [], "open3d": []}
+    hits: dict[str, list[float]] = {"embreex": [], "open3d": []}
+    have_open3d = False
+    for w in tqdm(range(args.worlds), desc="worlds", unit="world"):
+        world = World(make_scenario("random", TEST_SEED0 + w))
+        camera = RenderedCamera(sensor, world)
+        o3d_scene = open3d_scene(camera.mesh.triangles)
+        have_open3d = o3d_scene is not None
+        for pose in greedy_poses(world, MissionConfig(budget=args.budget), w):
+            dirs = camera.directions(pose.yaw)
+            origins = np.empty_like(dirs)
+            origins[:] = (pose.x, pose.y, pose.z)
+            rays = np.hstack([origins, dirs])
+            for _ in range(REPEATS):
+                dists = np.full(len(dirs), sensor.max_range, dtype=np.float32)
+                t0 = time.perf_counter()
+                out = camera._scene.run(origins, dirs, dists=dists, output=1)
+                times["embreex"].append(time.perf_counter() - t0)
+                hits["embreex"].append(float(np.mean(np.asarray(out["primID"]) >= 0)))
+                if o3d_scene is None:
+                    continue
+                import open3d as o3d
+
+                t0 = time.perf_counter()
+                t_hit = o3d_scene.cast_rays(o3d.core.Tensor(rays), nthreads=1)["t_hit"].numpy()
+                times["open3d"].append(time.perf_counter() - t0)
+                hits["open3d"].append(float(np.mean(t_hit <= sensor.max_range)))
+
+    base = float(np.median(times["embreex"]))
+    records = []
+    for engine in ("embreex", "open3d"):
+        if not times[engine]:
+            continue
+        ms = float(np.median(times[engine]))
+        records.append(
+            {
+                "engine": engine,
+                "images": len(times[engine]),
+                "rays_per_image": IMAGE_SIDE * IMAGE_SIDE,
+                "median_ms": round(1e3 * ms, 4),
+                "ratio": round(ms / base, 3),
+                "hit_fraction": round(float(np.mean(hits[engine])), 4),
+            }
+        )
+    versions = f"embreex {package_version('embreex')}" + (
+        f", open3d {package_version('open3d')}" if have_open3d else ""
+    )
+    load = " / ".join(f"{v:.1f}" for v in os.getloadavg()) if hasattr(os, "getloadavg") else "-"
+    lines = [
+        f"# Ray engines ({IMAGE_SIDE}x{IMAGE_SIDE} camera rays, random worlds from "
+        f"{TEST_SEED0}, one thread of one core)",
+        "",
+        f"Load average while measured (1/5/15 min): {load}."
+        + ("" if have_open3d else " Open3D is not installed: embreex only.")
+        + f" Versions: {versions}.",
+        "",
+        "| engine | images | median ms per image | ratio | hit fraction |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for r in records:
+        lines.append(
+            f"| {r['engine']} | {r['images']} | {r['median_ms']:.3f} | {r['ratio']} "
+            f"| {r['hit_fraction']} |"
+        )
+    text = "\n".join(lines) + "\n"
+    print(text)
+    write_csv(args.out / "ray_engines.csv", COLUMNS, records)
+    atomic_write_text(args.out / "ray_engines.md", text)
+
+
+if __name__ == "__main__":
+    main()
