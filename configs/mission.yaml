@@ -100,3 +100,4 @@ reward:
 localisation:  # pose drift (needs sensor.model: rendered); off
   position_sigma_m: 0.0  # metres per sqrt(metre flown), per axis
   yaw_sigma_rad: 0.0  # radians per sqrt(metre flown)
+  clearance_sigmas: 0.0  # extra clearance, in drift standard deviations (0: the fixed margin)

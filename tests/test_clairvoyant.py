@@ -150,8 +150,26 @@ def test_never_collides_never_overspends(
     assert m.collisions == 0
     assert m.budget_used <= budget
     assert planner.flight is not None
+    if not planner.flight.goals:  # nothing to fly in the plan: the fallback flew the mission
+        assert planner.deviated
+        assert m.targets_found >= planner.flight.found
+        return
     assert planner.flight.found == m.targets_found
     assert not planner.deviated
+
+
+def test_an_empty_plan_hands_the_mission_to_the_fallback() -> None:
+    """Budget 0.25 on this world: no candidate view within reach sees a fruit, but the
+    fallback's first step does (the case hypothesis found)."""
+    world = World(random_orchard(1, OrchardConfig(n_trees=10, targets_range=(40, 60))))
+    options = {"grid_spacing": 0.2, "iterations": 20, "max_views": 200, "seed": 1}
+    planner, result = _fly(world, options, budget=0.25)
+    assert planner.flight is not None
+    assert not planner.flight.goals
+    assert planner.deviated
+    assert result.mission.collisions == 0
+    assert result.mission.budget_used <= 0.25
+    assert result.mission.targets_found > planner.flight.found
 
 
 @pytest.mark.parametrize(

@@ -263,7 +263,8 @@ class ClairvoyantPlanner(Planner):
         self.flight: Flight | None = None
         """The plan, as flown in simulation (None until the first decision)."""
         self.deviated = False
-        """The mission left the plan; the planner then flies the ``greedy`` fallback."""
+        """The mission left the plan, or the plan is empty (no candidate view within the
+        budget sees a fruit); the planner then flies the ``greedy`` fallback."""
         self.stats: dict[str, float] = {}
         """Sizes of the last plan's search (diagnostics)."""
         self._next = 0
@@ -285,6 +286,9 @@ class ClairvoyantPlanner(Planner):
     def plan(self, mission: Mission) -> Decision:
         if self.flight is None:
             self.flight = self._make_plan(mission)
+            # an empty plan would end the mission where it starts; the fallback may still
+            # find fruit, so it flies the mission off the plan instead
+            self.deviated = not self.flight.goals
         elif not self.deviated and not self._on_plan(mission):
             self.deviated = True
         if self.deviated or self._next >= len(self.flight.goals):
