@@ -27,36 +27,19 @@ import numpy as np
 from tqdm import tqdm
 
 from ipp3d.io import atomic_write_text, write_csv
-from ipp3d.mission import Mission, MissionConfig
-from ipp3d.planners import make_planner
+from ipp3d.mission import MissionConfig
 from ipp3d.seeding import TEST_SEED0
 from ipp3d.sensing.camera import SensorConfig
 from ipp3d.sensing.rendered import RenderedCamera
 from ipp3d.sensing.rendered_config import RenderedConfig
 from ipp3d.world import World, make_scenario
-from ipp3d.world.pose import Pose
+from render_speed import fly, pin_one_core  # the greedy mission and pinning of its sibling
 
 IMAGE_SIDE = 128
 """Pixels per image side."""
 REPEATS = 3
 """Times each pose's image is traced by each engine."""
 COLUMNS = ("engine", "images", "rays_per_image", "median_ms", "ratio", "hit_fraction")
-
-
-def pin_one_core() -> None:
-    """Run on one CPU (where the OS allows it), so the figures are single-core ones."""
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-
-
-def greedy_poses(world: World, config: MissionConfig, seed: int) -> list[Pose]:
-    """The poses a greedy mission takes its photos from."""
-    mission = Mission(world, config, seed=seed)
-    planner = make_planner("greedy")
-    planner.reset(mission, np.random.default_rng(seed))
-    while not planner.finished(mission):
-        mission.step(planner.plan(mission))
-    return list(mission.observation_poses)
 
 
 def open3d_scene(triangles: np.ndarray):
@@ -91,7 +74,7 @@ def main() -> None:
         camera = RenderedCamera(sensor, world)
         o3d_scene = open3d_scene(camera.mesh.triangles)
         have_open3d = o3d_scene is not None
-        for pose in greedy_poses(world, MissionConfig(budget=args.budget), w):
+        for pose in fly(world, MissionConfig(budget=args.budget), w)[0].observation_poses:
             dirs = camera.directions(pose.yaw)
             origins = np.empty_like(dirs)
             origins[:] = (pose.x, pose.y, pose.z)
