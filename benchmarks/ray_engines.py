@@ -1,12 +1,15 @@
-"""Ray engines for the rendered camera: embreex (the one ipp3d uses) against Open3D.
+"""Ray engines for the rendered camera: Embree packets, embreex and Open3D.
 
 Traces the same 128 x 128 camera rays (the rendered camera's pixel directions, up to its
 range) from the poses of a greedy mission on random test worlds, through each engine on
-one thread of one core, interleaved pose by pose so that both see the same machine
-load. Open3D (``open3d.t.geometry.RaycastingScene``) is not a dependency of ipp3d: its
-rows appear only where it can be imported (``pip install open3d``; its wheel is about
-400 MB and needs the system's libusb). The ratio is each engine's median time per image
-over embreex's.
+one thread of one core, interleaved pose by pose so that all see the same machine
+load. ``packets`` is the engine ipp3d uses (:mod:`ipp3d.sensing.embree`: Embree 4's
+16-ray packets from a numba loop); ``embreex`` is embreex's own one-ray-per-call ``run``
+on the same Embree library (the baseline of the ratios). Open3D
+(``open3d.t.geometry.RaycastingScene``) is not a dependency of ipp3d: its rows appear
+only where it can be imported (``pip install open3d``; its wheel is about 400 MB and
+needs the system's libusb). The ratio is each engine's median time per image
+over embreex's; both Embree engines must give the same hits.
 
     .venv/bin/python benchmarks/ray_engines.py [--worlds 2] [--budget 4] [--out bench/ray-engines]
 
@@ -30,7 +33,8 @@ from ipp3d.io import atomic_write_text, write_csv
 from ipp3d.mission import MissionConfig
 from ipp3d.seeding import TEST_SEED0
 from ipp3d.sensing.camera import SensorConfig
-from ipp3d.sensing.rendered import RenderedCamera
+from ipp3d.sensing.embree import RayScene
+from ipp3d.sensing.rendered import NO_RETURN, RenderedCamera
 from ipp3d.sensing.rendered_config import RenderedConfig
 from ipp3d.world import World, make_scenario
 from render_speed import fly, pin_one_core  # the greedy mission and pinning of its sibling
@@ -66,25 +70,34 @@ def main() -> None:
     sensor = SensorConfig(
         model="rendered", rendered=RenderedConfig(width=IMAGE_SIDE, height=IMAGE_SIDE)
     )
-    times: dict[str, list[float]] = {"embreex": [], "open3d": []}
-    hits: dict[str, list[float]] = {"embreex": [], "open3d": []}
+    engines = ("packets", "embreex", "open3d")
+    times: dict[str, list[float]] = {engine: [] for engine in engines}
+    hits: dict[str, list[float]] = {engine: [] for engine in engines}
     have_open3d = False
     for w in tqdm(range(args.worlds), desc="worlds", unit="world"):
         world = World(make_scenario("random", TEST_SEED0 + w))
         camera = RenderedCamera(sensor, world)
-        o3d_scene = open3d_scene(camera.mesh.triangles)
+        mesh = camera.mesh
+        embree = {
+            engine: RayScene(mesh.vertices, mesh.faces, mesh.instance, engine)
+            for engine in ("packets", "embreex")
+        }
+        o3d_scene = open3d_scene(mesh.triangles)
         have_open3d = o3d_scene is not None
         for pose in fly(world, MissionConfig(budget=args.budget), w)[0].observation_poses:
             dirs = camera.directions(pose.yaw)
             origins = np.empty_like(dirs)
             origins[:] = (pose.x, pose.y, pose.z)
-            rays = np.hstack([origins, dirs])
+            rays = np.hstack([origins, dirs])  # Open3D's rays
             for _ in range(REPEATS):
-                dists = np.full(len(dirs), sensor.max_range, dtype=np.float32)
-                t0 = time.perf_counter()
-                out = camera._scene.run(origins, dirs, dists=dists, output=1)
-                times["embreex"].append(time.perf_counter() - t0)
-                hits["embreex"].append(float(np.mean(np.asarray(out["primID"]) >= 0)))
+                labels = {}
+                for engine, scene in embree.items():
+                    t0 = time.perf_counter()
+                    _, labels[engine] = scene.cast(pose.position, dirs, sensor.max_range, NO_RETURN)
+                    times[engine].append(time.perf_counter() - t0)
+                    hits[engine].append(float(np.mean(labels[engine] != NO_RETURN)))
+                if not np.array_equal(labels["packets"], labels["embreex"]):
+                    raise SystemExit("the packet and embreex engines disagree on a pixel")
                 if o3d_scene is None:
                     continue
                 import open3d as o3d
@@ -96,7 +109,7 @@ def main() -> None:
 
     base = float(np.median(times["embreex"]))
     records = []
-    for engine in ("embreex", "open3d"):
+    for engine in engines:
         if not times[engine]:
             continue
         ms = float(np.median(times[engine]))
@@ -119,7 +132,7 @@ def main() -> None:
         f"{TEST_SEED0}, one thread of one core)",
         "",
         f"Load average while measured (1/5/15 min): {load}."
-        + ("" if have_open3d else " Open3D is not installed: embreex only.")
+        + ("" if have_open3d else " Open3D is not installed: the Embree engines only.")
         + f" Versions: {versions}.",
         "",
         "| engine | images | median ms per image | ratio | hit fraction |",

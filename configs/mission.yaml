@@ -44,6 +44,7 @@ sensor:
     height: 128
     min_pixels: 4  # an apple showing this many pixels is detected
     match_radius_m: 1.0  # a detection matches the nearest true apple within this
+    engine: auto  # auto (Embree packets, else embreex), packets or embreex: same images
     mesh:
       leaf_clusters: 14  # per crown, on a shell, plus one at the centre
       shell_fraction: 0.7

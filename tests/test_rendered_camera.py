@@ -186,6 +186,51 @@ def test_logodds_hits_misses_and_clamping() -> None:
     assert belief[8, 5, 5] == FREE
 
 
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def test_rays_ending_in_one_voxel_beyond_the_edge_are_traced_once() -> None:
+    # origin in voxel (9, 5, 5) of a 10-grid; both rays end in voxel (12, 6, 5), beyond
+    # the +x edge, but only the steeper one crosses voxel (9, 6, 5) inside the grid
+    origin = np.array([0.95, 0.59, 0.55])
+    shallow = _unit([0.3, 0.02, 0.0])  # crosses y = 0.6 outside the grid
+    steep = _unit([0.3, 0.10, 0.0])  # crosses y = 0.6 at x = 0.98, inside
+    max_range = 0.32
+    ends = origin + np.stack([shallow, steep]) * max_range
+    assert [tuple(np.floor(e * 10).astype(int)) for e in ends] == [(12, 6, 5)] * 2
+    for order, crossed in (([0, 1], False), ([1, 0], True)):
+        grid = LogOddsGrid(10)
+        belief = np.zeros((10, 10, 10), dtype=np.uint8)
+        dirs = np.stack([shallow, steep])[order]
+        grid.integrate(origin, dirs, np.full(2, np.inf), max_range, belief)
+        assert grid.observed[9, 5, 5]
+        assert grid.observed[9, 6, 5] == crossed  # the first ray of the end voxel decides
+
+
+def test_every_distinct_end_voxel_beyond_the_edge_is_traced() -> None:
+    # a fan of rays leaving the grid, each ending in its own outside voxel (enough of them
+    # to fill the hash table's probes): one scan marks what the rays mark one by one
+    origin = np.array([0.97, 0.5, 0.5])
+    rng = np.random.default_rng(5)
+    dirs = _unit(np.column_stack([np.ones(600), rng.uniform(-3, 3, (600, 2))]))
+    max_range = 0.45
+    ends = np.floor((origin + dirs * max_range) * 20).astype(int)
+    _, first = np.unique(ends, axis=0, return_index=True)
+    dirs = dirs[np.sort(first)]
+    assert len(dirs) > 200
+    assert ((ends < 0) | (ends >= 20)).any(axis=1).all()
+    together = LogOddsGrid(20)
+    together.integrate(origin, dirs, np.full(len(dirs), np.inf), max_range, BeliefMap(20).labels)
+    alone = np.zeros((20, 20, 20), dtype=bool)
+    for d in dirs:
+        one = LogOddsGrid(20)
+        one.integrate(origin, d[None], np.array([np.inf]), max_range, BeliefMap(20).labels)
+        alone |= one.observed
+    np.testing.assert_array_equal(together.observed, alone)
+
+
 # -- noise: the stated rates ---------------------------------------------------------------
 def test_false_detections_per_image_follow_the_poisson_rate() -> None:
     rate, n = 2.0, 300

@@ -91,11 +91,14 @@ def jit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
 
     Decorate kernels with ``@jit(nogil=True)``: the folder is set up at the first
     decoration, so that its cached machine code is never stale (see the module docstring).
+    ``cache=False`` compiles per process (a kernel that calls a ctypes function cannot be
+    cached: its address is compiled in).
     """
     ensure_configured()
     import numba
 
-    return numba.njit(cache=True, **options)
+    options.setdefault("cache", True)
+    return numba.njit(**options)
 
 
 def remove_stale(

@@ -10,7 +10,9 @@ OctoMap, one scan changes a voxel once: a voxel hit by any pixel of the scan cou
 hit, even when other pixels pass through it. Also as OctoMap's ``discretize`` option of
 ``insertPointCloud``, pixels whose end points (the return, or the point at full range)
 fall in the same voxel are traced once: near the camera a voxel is wider than a pixel,
-so most of an image's rays would walk the same voxels again.
+so most of an image's rays would walk the same voxels again. This holds for end points
+beyond the grid's edge too (kept in a small hash table per scan), where a camera near the
+edge sends most of its rays.
 
 The robot's uint8 belief grid (:class:`~ipp3d.belief.occupancy.BeliefMap`) gets the
 thresholded state of every voxel a scan touched: FREE below ``occupied_prob``, OCCUPIED
@@ -28,7 +30,7 @@ import numpy as np
 from ipp3d._jit_cache import jit
 from ipp3d.config import Config, require
 from ipp3d.world.traversal import axis_walk
-from ipp3d.world.voxels import FREE, OCCUPIED, TARGET, voxel_index
+from ipp3d.world.voxels import FREE, OCCUPIED, TARGET
 from ipp3d.world.workspace import Grid, as_workspace
 
 
@@ -63,6 +65,14 @@ class LogOddsConfig(Config):
         )
 
 
+_KEY_OFFSET = 1 << 20
+"""Added to each voxel index of an end point outside the grid to make it non-negative."""
+_KEY_SPAN = 1 << 21
+"""Values per axis of an outside end point's key (indices within +-2^20 voxels)."""
+_HASH_MULTIPLIER = np.uint64(0x9E3779B97F4A7C15)
+"""Fibonacci hashing's multiplier (2^64 over the golden ratio)."""
+
+
 @jit(nogil=True)
 def _fuse_scan(
     logodds: np.ndarray,
@@ -81,14 +91,20 @@ def _fuse_scan(
     l_occ: float,
     targets: np.ndarray,
     belief: np.ndarray,
+    observed: np.ndarray,
     touched: np.ndarray,
+    outside_keys: np.ndarray,
+    outside_stamp: np.ndarray,
 ) -> int:
     """One scan's update (see the module docstring); returns the number of voxels changed.
 
     ``ranges`` are distances along the unit ``dirs`` in workspace lengths (> ``max_range``
     or inf: no return); ``scale`` is the grid's voxels per unit length. The changed
-    voxels' flat indices are written to ``touched``. ``stamp`` marks the voxels of this
-    scan: ``2 * scan`` free, ``2 * scan + 1`` hit.
+    voxels are set in ``observed`` and their flat indices written to ``touched``.
+    ``stamp`` marks the voxels of this scan: ``2 * scan`` free, ``2 * scan + 1`` hit.
+    ``outside_keys`` and ``outside_stamp`` are an open-addressing hash table (a power of
+    two slots, more than rays) of the end voxels beyond the grid's edge; a slot not
+    stamped with ``scan`` is empty.
     """
     free_mark = 2 * scan
     hit_mark = free_mark + 1
@@ -102,6 +118,8 @@ def _fuse_scan(
     n = 0
     m = dirs.shape[0]
     walk = np.zeros(m, dtype=np.bool_)
+    mask = outside_keys.shape[0] - 1
+    last_key = -1
     # pass 1: the end points (hits), and the first ray of each end voxel
     for r in range(m):
         d = ranges[r]
@@ -111,7 +129,24 @@ def _fuse_scan(
         hy = int(np.floor(oy + dirs[r, 1] * t * scale))
         hz = int(np.floor(oz + dirs[r, 2] * t * scale))
         if not (0 <= hx < nx and 0 <= hy < ny and 0 <= hz < nz):
-            walk[r] = True
+            # beyond the edge: the first ray of each end voxel, found in a hash table
+            # (the previous ray's voxel checked first: neighbouring pixels share it)
+            key = ((hx + _KEY_OFFSET) * _KEY_SPAN + (hy + _KEY_OFFSET)) * _KEY_SPAN + (
+                hz + _KEY_OFFSET
+            )
+            if key == last_key:
+                continue
+            last_key = key
+            slot = int((np.uint64(key) * _HASH_MULTIPLIER) >> np.uint64(32)) & mask
+            while True:
+                if outside_stamp[slot] != scan:
+                    outside_stamp[slot] = scan
+                    outside_keys[slot] = key
+                    walk[r] = True
+                    break
+                if outside_keys[slot] == key:
+                    break
+                slot = (slot + 1) & mask
         elif hit:
             if stamp[hx, hy, hz] != hit_mark:
                 stamp[hx, hy, hz] = hit_mark
@@ -174,11 +209,37 @@ def _fuse_scan(
         else:
             v = max(logodds[i, j, k] + l_miss, l_min)
         logodds[i, j, k] = v
+        observed[i, j, k] = True
         if v >= l_occ:
             belief[i, j, k] = TARGET if targets[i, j, k] else OCCUPIED
         else:
             belief[i, j, k] = FREE
     return n
+
+
+@jit(nogil=True)
+def _mark_targets(
+    points: np.ndarray,
+    scale: float,
+    upper: np.ndarray,
+    l_occ: float,
+    logodds: np.ndarray,
+    targets: np.ndarray,
+    belief: np.ndarray,
+) -> None:
+    """Set ``targets`` at the voxel of every point inside ``[0, upper]``; those whose
+    log-odds is at least ``l_occ`` become TARGET in ``belief``."""
+    nx, ny, nz = logodds.shape
+    for q in range(points.shape[0]):
+        x, y, z = points[q, 0], points[q, 1], points[q, 2]
+        if not (0.0 <= x <= upper[0] and 0.0 <= y <= upper[1] and 0.0 <= z <= upper[2]):
+            continue
+        i = min(max(int(np.floor(x * scale)), 0), nx - 1)
+        j = min(max(int(np.floor(y * scale)), 0), ny - 1)
+        k = min(max(int(np.floor(z * scale)), 0), nz - 1)
+        targets[i, j, k] = True
+        if logodds[i, j, k] >= l_occ:
+            belief[i, j, k] = TARGET
 
 
 class LogOddsGrid:
@@ -198,6 +259,9 @@ class LogOddsGrid:
         self._end_stamp = np.zeros(shape, dtype=np.int32)
         self._touched = np.empty(0, dtype=np.int64)
         """Changed voxels of one scan; grown to :meth:`_capacity` when a scan needs it."""
+        self._outside_keys = np.zeros(0, dtype=np.int64)
+        self._outside_stamp = np.zeros(0, dtype=np.int32)
+        """Hash table of one scan's end voxels outside the grid (more slots than rays)."""
         self._scans = 0
         self._l = (
             logit(cfg.hit_prob),
@@ -225,6 +289,10 @@ class LogOddsGrid:
         need = self._capacity(len(dirs), max_range)
         if self._touched.size < need:
             self._touched = np.empty(need, dtype=np.int64)
+        if self._outside_keys.size <= len(dirs):
+            slots = 1 << max(4, (2 * len(dirs) - 1).bit_length())
+            self._outside_keys = np.zeros(slots, dtype=np.int64)
+            self._outside_stamp = np.zeros(slots, dtype=np.int32)
         l_hit, l_miss, l_min, l_max, l_occ = self._l
         n = _fuse_scan(
             self.logodds,
@@ -233,7 +301,7 @@ class LogOddsGrid:
             self._scans,
             self.workspace.scale,
             np.ascontiguousarray(origin, dtype=np.float64),
-            np.ascontiguousarray(dirs, dtype=np.float64),
+            np.ascontiguousarray(dirs),  # float32 or float64, widened exactly
             np.ascontiguousarray(ranges, dtype=np.float64),
             float(max_range),
             l_hit,
@@ -243,9 +311,11 @@ class LogOddsGrid:
             l_occ,
             self.targets,
             belief,
+            self.observed,
             self._touched,
+            self._outside_keys,
+            self._outside_stamp,
         )
-        self.observed.reshape(-1)[self._touched[:n]] = True
         return int(n)
 
     def _capacity(self, rays: int, max_range: float) -> int:
@@ -257,13 +327,16 @@ class LogOddsGrid:
 
     def mark_targets(self, points: np.ndarray, belief: np.ndarray) -> None:
         """Record target detections at ``points`` (``K x 3``); occupied ones become TARGET."""
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        inside = self.workspace.contains(pts)
-        v = voxel_index(pts[inside], self.workspace)
-        a, b, c = v[:, 0], v[:, 1], v[:, 2]
-        self.targets[a, b, c] = True
-        occupied = self.logodds[a, b, c] >= self._l[4]
-        belief[a[occupied], b[occupied], c[occupied]] = TARGET
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        _mark_targets(
+            pts,
+            self.workspace.scale,
+            np.asarray(self.workspace.upper, dtype=np.float64),
+            self._l[4],
+            self.logodds,
+            self.targets,
+            belief,
+        )
 
     def probability(self) -> np.ndarray:
         """Occupancy probability of every voxel (0.5 where never observed)."""

@@ -2,7 +2,7 @@
 
 Where :class:`~ipp3d.sensing.camera.Camera` walks the true voxel grid and copies what it
 sees, this camera renders the scenario's surfaces (:mod:`ipp3d.world.meshes`) with
-Embree (through embreex): one ray per pixel of a ``width x height`` pinhole image gives
+Embree (:mod:`ipp3d.sensing.embree`): one ray per pixel of a ``width x height`` pinhole image gives
 
 - a *range image*: the distance along the pixel's ray to the first surface (within
   ``max_range``; beyond it the pixel has no return), in metres in :attr:`Frame.range_m`;
@@ -34,7 +34,8 @@ from ipp3d.belief.logodds import LogOddsGrid
 from ipp3d.errors import ConfigError
 from ipp3d.sensing.base import Reading
 from ipp3d.sensing.camera import SensorConfig
-from ipp3d.world.meshes import SceneMesh, scene_mesh
+from ipp3d.sensing.embree import RayScene
+from ipp3d.world.meshes import scene_mesh
 from ipp3d.world.metric import metres_per_unit
 from ipp3d.world.pose import Pose
 from ipp3d.world.world import World
@@ -58,21 +59,6 @@ class Frame(NamedTuple):
     """``K`` bool: which detections matched no true apple."""
 
 
-def _embree_scene(mesh: SceneMesh):
-    """An Embree scene holding the mesh's triangles (ConfigError if embreex is missing)."""
-    try:
-        from embreex import rtcore_scene
-        from embreex.mesh_construction import TriangleMesh
-    except ImportError:
-        raise ConfigError(
-            "the rendered camera needs trimesh and embreex: pip install 'ipp3d[render]'"
-        ) from None
-    scene = rtcore_scene.EmbreeScene()
-    if len(mesh.faces):
-        TriangleMesh(scene, np.ascontiguousarray(mesh.triangles, dtype=np.float32))
-    return scene
-
-
 class RenderedCamera:
     """A pinhole depth camera with an apple detector, rendering the world's surfaces.
 
@@ -92,7 +78,7 @@ class RenderedCamera:
         self.rng = rng
         rc = config.rendered
         self.mesh = scene_mesh(world.scenario, rc.mesh)
-        self._scene = _embree_scene(self.mesh)
+        self._scene = RayScene(self.mesh.vertices, self.mesh.faces, self.mesh.instance, rc.engine)
         self.width, self.height = rc.width, rc.height
         tan_h = math.tan(math.radians(config.fov_h_deg) / 2)
         tan_v = math.tan(math.radians(config.fov_v_deg) / 2)
@@ -105,8 +91,6 @@ class RenderedCamera:
         self._local = local / np.linalg.norm(local, axis=1, keepdims=True)
         self._pixel_area = (2.0 * tan_h / rc.width) * (2.0 * tan_v / rc.height)
         """Area of one pixel on the image plane at unit focal length."""
-        self._origins = np.empty((len(local), 3), dtype=np.float32)
-        self._dists = np.full(len(local), config.max_range, dtype=np.float32)
         self.scale = metres_per_unit(world.scenario)
         self.grid = LogOddsGrid(world.workspace, rc.logodds)
         self._tree = cKDTree(world.targets * self.scale) if world.n_targets else None
@@ -143,19 +127,7 @@ class RenderedCamera:
         """Noise-free ranges (workspace units, inf: no return), instance ids and ray
         directions of every pixel from ``pose`` (flat, row-major)."""
         dirs = self.directions(pose.yaw)
-        self._origins[:] = (pose.x, pose.y, pose.z)
-        n = len(dirs)
-        if not len(self.mesh.faces):
-            return np.full(n, np.inf), np.full(n, NO_RETURN, dtype=np.int64), dirs
-        # rays end at the range: Embree culls everything beyond it (and overwrites dists)
-        self._dists.fill(self.config.max_range)
-        out = self._scene.run(self._origins, dirs, dists=self._dists, output=1)
-        prim = np.asarray(out["primID"], dtype=np.int64)
-        tfar = np.asarray(out["tfar"], dtype=np.float64)
-        hit = (prim >= 0) & (tfar <= self.config.max_range)
-        ranges = np.where(hit, tfar, np.inf)
-        instance = np.full(n, NO_RETURN, dtype=np.int64)
-        instance[hit] = self.mesh.instance[prim[hit]]
+        ranges, instance = self._scene.cast(pose.position, dirs, self.config.max_range, NO_RETURN)
         return ranges, instance, dirs
 
     def expected_pixels(self, centres: np.ndarray, pose: Pose) -> np.ndarray:
@@ -184,14 +156,12 @@ class RenderedCamera:
         noise = self.config.noise
         rng = self.rng
         ranges, instance, dirs_true = self.render(true_pose)
-        hit = np.isfinite(ranges)
         if noise.depth_sigma0_m > 0 or noise.depth_k_per_m > 0:
             assert rng is not None
-            m = np.linalg.norm(dirs_true[hit] * self.scale, axis=1)  # metres per unit range
-            d_m = ranges[hit] * m
-            sigma = noise.depth_sigma0_m + noise.depth_k_per_m * d_m**2
-            noisy = d_m + sigma * rng.standard_normal(d_m.shape[0])
-            ranges[hit] = np.maximum(noisy / m, _MIN_RANGE_FRACTION * ranges[hit])
+            normals = rng.standard_normal(int(np.count_nonzero(np.isfinite(ranges))))
+            _add_depth_noise(
+                ranges, dirs_true, normals, self.scale, noise.depth_sigma0_m, noise.depth_k_per_m
+            )
         same_yaw = believed.yaw == true_pose.yaw
         dirs_belief = dirs_true if same_yaw else self.directions(believed.yaw)
         self.grid.integrate(believed.position, dirs_belief, ranges, self.config.max_range, belief)
@@ -199,8 +169,8 @@ class RenderedCamera:
         if noise.false_per_image > 0:
             assert rng is not None
             k_false = int(rng.poisson(noise.false_per_image))
-            returns = np.flatnonzero(hit)
-            if k_false and returns.size:
+            returns = np.flatnonzero(np.isfinite(ranges)) if k_false else ranges[:0]
+            if returns.size:
                 pick = returns[rng.integers(0, returns.size, size=k_false)]
                 picked = self._local[pick] * ranges[pick, None]  # camera frame
                 true_pts = np.concatenate([true_pts, _to_world(picked, true_pose)])
@@ -281,6 +251,34 @@ class RenderedCamera:
         false = ~np.isfinite(dist)
         matched = idx[~false].astype(np.int64)
         return np.unique(matched), false, matched
+
+
+@jit(nogil=True)
+def _add_depth_noise(
+    ranges: np.ndarray,
+    dirs: np.ndarray,
+    normals: np.ndarray,
+    scale: np.ndarray,
+    sigma0: float,
+    k: float,
+) -> None:
+    """Perturb the finite ``ranges`` (workspace units along the unit ``dirs``; ``scale``:
+    metres per unit along x, y, z) in order, the i-th by ``sigma0 + k d^2`` metres times
+    ``normals[i]``; a range stays above :data:`_MIN_RANGE_FRACTION` of its true value."""
+    i = 0
+    for r in range(ranges.shape[0]):
+        d = ranges[r]
+        if not np.isfinite(d):
+            continue
+        m = math.sqrt(
+            (dirs[r, 0] * scale[0]) ** 2
+            + (dirs[r, 1] * scale[1]) ** 2
+            + (dirs[r, 2] * scale[2]) ** 2
+        )
+        d_m = d * m
+        noisy = (d_m + (sigma0 + k * d_m * d_m) * normals[i]) / m
+        i += 1
+        ranges[r] = max(noisy, _MIN_RANGE_FRACTION * d)
 
 
 @jit(nogil=True)

@@ -18,6 +18,8 @@ from ipp3d.world.meshes import MeshConfig
 
 MAX_IMAGE_SIDE = 1024
 """Largest image width or height in pixels."""
+RAY_ENGINES = ("auto", "packets", "embreex")
+"""The ray engines of :class:`RenderedConfig`."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,8 +41,13 @@ class RenderedConfig(Config):
     """How the scenario's solids become the surfaces the camera renders."""
     logodds: LogOddsConfig = dataclasses.field(default_factory=LogOddsConfig)
     """The log-odds update turning depth images into the occupancy belief."""
+    engine: str = "auto"
+    """Ray engine (:mod:`ipp3d.sensing.embree`): ``auto`` traces 16-ray Embree packets
+    where the installed Embree allows it and falls back to embreex; ``packets`` requires
+    the packets; ``embreex`` always uses embreex's one-ray calls. All give the same image."""
 
     def __post_init__(self) -> None:
+        require(self.engine in RAY_ENGINES, f"engine must be one of {', '.join(RAY_ENGINES)}")
         require(1 <= self.width <= MAX_IMAGE_SIDE, f"width must be in [1, {MAX_IMAGE_SIDE}]")
         require(1 <= self.height <= MAX_IMAGE_SIDE, f"height must be in [1, {MAX_IMAGE_SIDE}]")
         require(self.min_pixels >= 1, "min_pixels must be >= 1")
