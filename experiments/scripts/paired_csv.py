@@ -3,12 +3,13 @@
 Reads two ``missions.csv`` files with the same rows (as ``benchmarks/noise_levels.py``
 writes them), pairs the rows on ``--keys`` and reports, per ``--group`` and over all
 rows, the mean of ``B - A`` for each of ``--fields`` with its standard error over the
-pairs and how many pairs differ at all.
+pairs, a bootstrap 95 % interval of that mean (pairs resampled, ``--bootstrap`` times,
+seed 0) and how many pairs differ at all.
 
     .venv/bin/python experiments/scripts/paired_csv.py A/missions.csv B/missions.csv \\
         --out experiments/results/some-check [--keys planner,level,world,trial]
         [--group planner,level] [--fields discovered_pct,map_occupied_iou,collisions]
-        [--exclude level=voxel]
+        [--exclude level=voxel] [--bootstrap 10000]
 
 Writes ``paired.md`` and ``paired.json`` to ``--out``.
 """
@@ -21,6 +22,8 @@ import json
 import math
 from collections import defaultdict
 from pathlib import Path
+
+import numpy as np
 
 from ipp3d.io import atomic_write_text
 
@@ -37,16 +40,22 @@ def load(path: Path, keys: list[str]) -> dict[tuple[str, ...], dict[str, str]]:
     return rows
 
 
-def summary(diffs: list[float]) -> dict[str, float]:
-    """Mean, standard error over pairs, pairs and pairs that differ."""
-    n = len(diffs)
-    mean = sum(diffs) / n
-    var = sum((d - mean) ** 2 for d in diffs) / (n - 1) if n > 1 else 0.0
+def summary(diffs: list[float], resamples: int) -> dict[str, float]:
+    """Mean, standard error over pairs, bootstrap 95 % interval of the mean, pairs and
+    pairs that differ."""
+    d = np.asarray(diffs, dtype=np.float64)
+    n = d.size
+    se = float(d.std(ddof=1) / math.sqrt(n)) if n > 1 else 0.0
+    rng = np.random.default_rng(0)
+    means = d[rng.integers(0, n, size=(resamples, n))].mean(axis=1)
+    low, high = np.quantile(means, [0.025, 0.975])
     return {
-        "mean": mean,
-        "se": math.sqrt(var / n),
+        "mean": float(d.mean()),
+        "se": se,
+        "ci_low": float(low),
+        "ci_high": float(high),
         "pairs": n,
-        "differ": sum(d != 0 for d in diffs),
+        "differ": int((d != 0).sum()),
     }
 
 
@@ -59,6 +68,7 @@ def main() -> None:
     ap.add_argument("--group", default="planner,level")
     ap.add_argument("--fields", default="discovered_pct,map_occupied_iou,collisions")
     ap.add_argument("--exclude", default="", help="COLUMN=VALUE rows to leave out")
+    ap.add_argument("--bootstrap", type=int, default=10000, help="resamples of the interval")
     args = ap.parse_args()
     exclude = tuple(args.exclude.split("=", 1)) if args.exclude else None
     keys, group, fields = (v.split(",") for v in (args.keys, args.group, args.fields))
@@ -76,14 +86,16 @@ def main() -> None:
             diff = float(b[key][field]) - float(row[field])
             groups[" / ".join(row[g] for g in group)].append(diff)
         groups["all"] = [d for diffs in list(groups.values()) for d in diffs]
-        result[field] = {name: summary(d) for name, d in groups.items()}
+        result[field] = {name: summary(d, args.bootstrap) for name, d in groups.items()}
     lines = [f"# {args.b.parent.name} against {args.a.parent.name}, paired per mission", ""]
     for field, table in result.items():
-        lines += [f"## {field} (B - A)", "", "| rows | mean | SE | pairs | differ |"]
-        lines.append("|---|---:|---:|---:|---:|")
+        lines += [f"## {field} (B - A)", ""]
+        lines += ["| rows | mean | SE | 95 % interval | pairs | differ |"]
+        lines.append("|---|---:|---:|---|---:|---:|")
         for name, s in table.items():
             lines.append(
-                f"| {name} | {s['mean']:+.3f} | {s['se']:.3f} | {s['pairs']} | {s['differ']} |"
+                f"| {name} | {s['mean']:+.3f} | {s['se']:.3f} "
+                f"| [{s['ci_low']:+.3f}, {s['ci_high']:+.3f}] | {s['pairs']} | {s['differ']} |"
             )
         lines.append("")
     text = "\n".join(lines)
