@@ -87,3 +87,26 @@ def test_an_unknown_engine_is_a_config_error() -> None:
         RenderedConfig(engine="optix")
     with pytest.raises(ConfigError, match="engine"):
         RayScene(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), "optix")
+
+
+def _cast_in_child(queue) -> None:
+    vertices = np.array([[2.0, -1.0, -1.0], [2.0, 1.0, -1.0], [2.0, 0.0, 1.0]])
+    scene = RayScene(vertices, np.array([[0, 1, 2]]), np.array([9]))
+    ranges, labels = scene.cast(np.zeros(3), np.array([[1.0, 0.0, 0.0]], np.float32), 3.0, -1)
+    queue.put((scene.engine, float(ranges[0]), int(labels[0])))
+
+
+@needs_packets
+def test_a_forked_process_builds_scenes_on_its_own_device() -> None:
+    import multiprocessing
+
+    _orchard_camera(16)  # the parent holds a device and a scene
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_cast_in_child, args=(queue,))
+    child.start()
+    child.join(timeout=60)
+    if child.is_alive():  # a deadlocked build: fail, and leave no process behind
+        child.kill()
+    assert child.exitcode == 0
+    assert queue.get(timeout=5) == ("packets", pytest.approx(2.0), 9)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
@@ -187,9 +188,17 @@ def _make_tracer(intersect16):
     return trace
 
 
-@functools.cache
 def _embree() -> _Embree | None:
-    """The process's Embree 4 binding, or None where the library cannot be used."""
+    """The process's Embree 4 binding, or None where the library cannot be used.
+
+    Keyed by process id: a process forked from one that already had a device builds its
+    scenes on a device of its own (Embree's build threads do not survive a fork)."""
+    return _embree_of_process(os.getpid())
+
+
+@functools.cache
+def _embree_of_process(pid: int) -> _Embree | None:
+    """:func:`_embree` of process ``pid``."""
     for path in _library_candidates():
         try:
             embree = _Embree(path)
