@@ -70,7 +70,7 @@ def test_an_empty_scene_returns_nothing() -> None:
 def test_a_triangle_is_hit_at_its_distance_by_either_engine() -> None:
     vertices = np.array([[2.0, -1.0, -1.0], [2.0, 1.0, -1.0], [2.0, 0.0, 1.0]])
     faces = np.array([[0, 1, 2]])
-    dirs = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]], dtype=np.float32)
+    dirs = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])  # float64: cast converts
     for engine in ("auto", "embreex"):
         scene = RayScene(vertices, faces, np.array([5]), engine)
         ranges, labels = scene.cast(np.zeros(3), dirs, 3.0, -1)

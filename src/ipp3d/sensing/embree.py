@@ -286,6 +286,7 @@ class RayScene:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Rays from ``origin`` along the unit ``dirs`` (``N x 3`` float32): the distance
         to the first triangle within ``max_range`` (inf: none) and its label (``miss``)."""
+        dirs = np.ascontiguousarray(dirs, dtype=np.float32)
         n = len(dirs)
         ranges = np.empty(n, dtype=np.float64)
         out = np.empty(n, dtype=np.int64)
