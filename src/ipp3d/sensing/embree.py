@@ -259,7 +259,7 @@ class RayScene:
     ) -> None:
         if engine not in ("auto", "packets", "embreex"):
             raise ConfigError(f"ray engine must be auto, packets or embreex, not {engine!r}")
-        if not _library_candidates() and importlib.util.find_spec("embreex") is None:
+        if importlib.util.find_spec("embreex") is None:
             raise ConfigError(
                 "the rendered camera needs trimesh and embreex: pip install 'ipp3d[render]'"
             )
@@ -329,14 +329,10 @@ class RayScene:
 
 
 def _embreex_scene(triangles: np.ndarray):
-    """An embreex scene of the ``F x 3 x 3`` triangles (ConfigError if embreex is missing)."""
-    try:
-        from embreex import rtcore_scene
-        from embreex.mesh_construction import TriangleMesh
-    except ImportError:
-        raise ConfigError(
-            "the rendered camera needs trimesh and embreex: pip install 'ipp3d[render]'"
-        ) from None
+    """An embreex scene of the ``F x 3 x 3`` triangles."""
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+
     scene = rtcore_scene.EmbreeScene()
     TriangleMesh(scene, np.ascontiguousarray(triangles, dtype=np.float32))
     return scene
