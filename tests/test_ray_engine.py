@@ -110,3 +110,14 @@ def test_a_forked_process_builds_scenes_on_its_own_device() -> None:
         child.kill()
     assert child.exitcode == 0
     assert queue.get(timeout=5) == ("packets", pytest.approx(2.0), 9)
+
+
+def test_a_missing_embreex_is_a_config_error(monkeypatch) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "embreex" else real(name, *a)
+    )
+    with pytest.raises(ConfigError, match=r"ipp3d\[render\]"):
+        RayScene(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
